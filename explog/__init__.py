@@ -1,0 +1,1 @@
+"""explog: the composition root. The CLI wires explorer -> recorder -> analysis."""

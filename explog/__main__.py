@@ -1,0 +1,3 @@
+from explog.cli import main
+
+main()

@@ -1,0 +1,16 @@
+"""Console entry point ``explog``: imports every subcommand module so it registers itself."""
+
+from __future__ import annotations
+
+from explog.app import app
+from explog.commands import run as _run  # noqa: F401
+
+__all__ = ["app"]
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,249 @@
+"""Run configuration: one frozen dataclass per component, composed into :class:`RunConfig`.
+
+Every default is the SPEC's. Validation lives in ``__post_init__`` and raises
+:class:`explorer.errors.InputError` with a message naming the field and the bad value.
+Change a field with :func:`dataclasses.replace`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from explorer.errors import InputError
+
+METHODS = ("I_n", "I_v", "I_m", "PI_v", "PI_var1", "PI_var2", "PI_m")
+PREDICTION_METHODS = ("PI_v", "PI_var1", "PI_var2", "PI_m")
+
+
+def _positive(obj: object, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise InputError(
+                f"{type(obj).__name__}.{name} must be a positive number, got {value!r}"
+            )
+
+
+def _probability(obj: object, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (0.0 < value < 1.0):
+            raise InputError(f"{type(obj).__name__}.{name} must lie in (0, 1), got {value!r}")
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The robot body and its motion limits."""
+
+    radius_m: float = 0.2
+    """Radius of the circular robot body."""
+    linear_speed_mps: float = 0.5
+    """Forward speed while following a path."""
+    angular_speed_radps: float = 1.0
+    """Turning speed (in place)."""
+    physics_substeps: int = 4
+    """pymunk steps per scan period."""
+
+    def __post_init__(self) -> None:
+        _positive(self, "radius_m", "linear_speed_mps", "angular_speed_radps", "physics_substeps")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The depth camera, reduced to one horizontal scan line."""
+
+    fov_rad: float = math.pi / 2
+    """Horizontal field of view."""
+    max_range_m: float = 5.0
+    """Maximum range; farther returns are max-range (free-only) readings."""
+    n_beams: int = 90
+    """Beams per scan, one through the centre of each of n equal angular bins."""
+    range_noise_std_m: float = 0.02
+    """Standard deviation of the Gaussian range noise."""
+    scan_period_s: float = 0.1
+    """Simulated time between scans."""
+
+    def __post_init__(self) -> None:
+        _positive(self, "fov_rad", "max_range_m", "n_beams", "scan_period_s")
+        if self.range_noise_std_m < 0:
+            raise InputError(
+                f"SensorConfig.range_noise_std_m must be >= 0, got {self.range_noise_std_m!r}"
+            )
+        if self.fov_rad > 2 * math.pi:
+            raise InputError(f"SensorConfig.fov_rad must be <= 2*pi, got {self.fov_rad!r}")
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    """Log-odds occupancy grid with the OctoMap inverse sensor model."""
+
+    resolution_m: float = 0.1
+    """Cell side of the map and of the ground truth."""
+    p_hit: float = 0.7
+    """Occupancy probability of a hit: odds multiplied by p_hit/(1-p_hit)."""
+    p_miss: float = 0.4
+    """Occupancy probability of a pass-through: odds multiplied by p_miss/(1-p_miss)."""
+    p_min: float = 0.12
+    """Lower clamp of the cell probability."""
+    p_max: float = 0.97
+    """Upper clamp of the cell probability."""
+    margin_m: float = 0.5
+    """Grid border around the floor plan's bounding box."""
+
+    def __post_init__(self) -> None:
+        _positive(self, "resolution_m", "margin_m")
+        _probability(self, "p_hit", "p_miss", "p_min", "p_max")
+        if not (self.p_min < self.p_miss < 0.5 < self.p_hit < self.p_max):
+            raise InputError(
+                "MappingConfig needs p_min < p_miss < 0.5 < p_hit < p_max, got "
+                f"{self.p_min}, {self.p_miss}, {self.p_hit}, {self.p_max}"
+            )
+
+    @property
+    def delta_occ(self) -> float:
+        return self.p_hit / (1.0 - self.p_hit)
+
+    @property
+    def delta_free(self) -> float:
+        return self.p_miss / (1.0 - self.p_miss)
+
+    @property
+    def l_hit(self) -> float:
+        return math.log(self.delta_occ)
+
+    @property
+    def l_miss(self) -> float:
+        return math.log(self.delta_free)
+
+    @property
+    def l_min(self) -> float:
+        return math.log(self.p_min / (1.0 - self.p_min))
+
+    @property
+    def l_max(self) -> float:
+        return math.log(self.p_max / (1.0 - self.p_max))
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Frontier detection, viewpoint sampling, utility and termination."""
+
+    min_frontier_cells: int = 5
+    """Frontier groups smaller than this are dropped."""
+    viewpoints_per_frontier: int = 24
+    """Candidate positions sampled around each frontier centroid."""
+    viewpoint_min_radius_m: float = 0.5
+    """Inner radius of the sampling annulus."""
+    viewpoint_max_radius_m: float = 2.5
+    """Outer radius of the sampling annulus."""
+    n_yaws: int = 8
+    """Equally spaced yaws tried at each candidate position."""
+    distance_weight_per_m: float = 0.05
+    """lambda of U = I * exp(-lambda * cost)."""
+    fsmi_half_window: int = 1
+    """H of the uniform FSMI window."""
+    time_cap_s: float = 1200.0
+    """A run stops (not finished) at this simulated time."""
+    goal_tolerance_m: float = 0.1
+    """The goal position is reached within this distance."""
+    max_goal_attempts: int = 2
+    """Times a frontier may be chosen and reached without being cleared before it is given up."""
+
+    def __post_init__(self) -> None:
+        _positive(
+            self,
+            "min_frontier_cells",
+            "viewpoints_per_frontier",
+            "viewpoint_max_radius_m",
+            "n_yaws",
+            "time_cap_s",
+            "goal_tolerance_m",
+            "max_goal_attempts",
+        )
+        if self.viewpoint_min_radius_m < 0 or (
+            self.viewpoint_min_radius_m > self.viewpoint_max_radius_m
+        ):
+            raise InputError(
+                "PlannerConfig.viewpoint_min_radius_m must lie in [0, viewpoint_max_radius_m], "
+                f"got {self.viewpoint_min_radius_m!r}"
+            )
+        if self.distance_weight_per_m < 0:
+            raise InputError(
+                "PlannerConfig.distance_weight_per_m must be >= 0, "
+                f"got {self.distance_weight_per_m!r}"
+            )
+        if self.fsmi_half_window < 0:
+            raise InputError(
+                f"PlannerConfig.fsmi_half_window must be >= 0, got {self.fsmi_half_window!r}"
+            )
+
+
+@dataclass(frozen=True)
+class PredictionConfig:
+    """Neural map prediction used by the PI_* metrics."""
+
+    weights_path: str = "datasets/models/unet_cpu.safetensors"
+    """safetensors file of the shipped model (its card sits beside it)."""
+    n_samples: int = 10
+    """n_s, MC-dropout passes per frontier."""
+    device: str = "cpu"
+    """torch device: cpu, cuda, or auto."""
+
+    def __post_init__(self) -> None:
+        _positive(self, "n_samples")
+        if self.device not in ("cpu", "cuda", "auto"):
+            raise InputError(f"PredictionConfig.device must be cpu, cuda or auto, got {self.device!r}")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that determines a run. Same RunConfig, same log."""
+
+    env_path: str
+    """HouseExpo-format JSON floor plan."""
+    method: str = "I_m"
+    """Information metric that chooses the goal: one of I_n, I_v, I_m, PI_v, PI_var1, PI_var2, PI_m."""
+    seed: int = 0
+    """Run seed; every random stream derives from it through SeedSequence."""
+    score_all: bool = False
+    """Score every viewpoint with all metrics the run can compute (the goal still follows method)."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    prediction: PredictionConfig = field(default_factory=PredictionConfig)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise InputError(
+                f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}"
+            )
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise InputError(f"RunConfig.seed must be a non-negative integer, got {self.seed!r}")
+
+    @property
+    def uses_prediction(self) -> bool:
+        return self.method in PREDICTION_METHODS or self.score_all
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_dict(data: dict[str, Any]) -> RunConfig:
+        sub = {
+            "robot": RobotConfig,
+            "sensor": SensorConfig,
+            "mapping": MappingConfig,
+            "planner": PlannerConfig,
+            "prediction": PredictionConfig,
+        }
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if key in sub:
+                kwargs[key] = sub[key](**value)
+            else:
+                kwargs[key] = value
+        return RunConfig(**kwargs)

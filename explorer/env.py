@@ -1,0 +1,165 @@
+"""The exploration environment: all mutable state of a run in one object.
+
+World (pymunk), occupancy map, ground truth, simulated clock, travelled distance and the
+random streams. Random streams derive from the run seed through ``np.random.SeedSequence``,
+one child per component, in this fixed order: start pose, sensor noise, viewpoint sampling,
+dropout masks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from explorer.config import RunConfig
+from explorer.errors import InputError
+from explorer.floorplan import FloorPlan
+from explorer.mapping import OccupancyMap
+from explorer.planning import inflate
+from explorer.raster import GroundTruth, rasterize
+from explorer.records import Pose2D
+from explorer.world import World, wrap_angle
+
+STREAMS = ("start_pose", "sensor_noise", "viewpoints", "dropout")
+
+
+def seed_streams(seed: int) -> dict[str, np.random.SeedSequence]:
+    """One SeedSequence child per random component, by name."""
+    children = np.random.SeedSequence(seed).spawn(len(STREAMS))
+    return dict(zip(STREAMS, children, strict=True))
+
+
+class ExplorationEnv:
+    """State of one run. Methods move the robot and integrate scans; nothing here plans."""
+
+    def __init__(self, config: RunConfig, plan: FloorPlan) -> None:
+        self.config = config
+        self.plan = plan
+        self.truth: GroundTruth = rasterize(
+            plan, resolution_m=config.mapping.resolution_m, margin_m=config.mapping.margin_m
+        )
+        self.geometry = self.truth.geometry
+        self._truth_free = self.truth.free
+        self._n_truth_free = int(self._truth_free.sum())
+        streams = seed_streams(config.seed)
+        self.viewpoint_rng = np.random.default_rng(streams["viewpoints"])
+        self.dropout_seed = int(streams["dropout"].generate_state(1)[0])
+        start = self._start_pose(np.random.default_rng(streams["start_pose"]))
+        self.world = World(
+            plan.segments(),
+            robot=config.robot,
+            sensor=config.sensor,
+            start=start,
+            noise_rng=np.random.default_rng(streams["sensor_noise"]),
+        )
+        self.map = OccupancyMap(self.geometry, config.mapping)
+        self.map.mark_free_disk(start.x_m, start.y_m, config.robot.radius_m)
+        self.sim_time_s = 0.0
+        self.path_length_m = 0.0
+        self.ticks = 0
+        # Cells of frontiers that were reached without being cleared, counted per cell.
+        self.attempts = np.zeros(self.geometry.shape, np.int16)
+
+    def _start_pose(self, rng: np.random.Generator) -> Pose2D:
+        """A random ground-truth free cell with 0.2 m to spare around the robot body."""
+        res = self.geometry.resolution_m
+        clearance_cells = (self.config.robot.radius_m + 0.2) / res
+        ok = ~inflate(self.truth.occupied, clearance_cells)
+        cells = np.argwhere(ok)
+        if len(cells) == 0:
+            raise InputError(
+                f"floor plan {self.plan.plan_id!r} has no free cell with room for the robot "
+                f"(radius {self.config.robot.radius_m} m)"
+            )
+        i, j = cells[int(rng.integers(len(cells)))]
+        x, y = self.geometry.cell_center_m(int(i), int(j))
+        return Pose2D(x, y, float(rng.uniform(-math.pi, math.pi)))
+
+    @property
+    def pose(self) -> Pose2D:
+        return self.world.pose
+
+    @property
+    def coverage(self) -> float:
+        """Fraction of ground-truth free cells observed in the map."""
+        seen = np.count_nonzero(self.map.observed & self._truth_free)
+        return float(seen / self._n_truth_free)
+
+    def scan(self) -> None:
+        scan = self.world.scan()
+        self.map.integrate_scan(
+            scan.origin_x_m,
+            scan.origin_y_m,
+            scan.angles_rad,
+            scan.ranges_m,
+            scan.hits,
+            max_range_m=self.config.sensor.max_range_m,
+        )
+
+    def tick(self, follower: PathFollower | None, spin_rad: float = 0.0) -> None:
+        """Advance one scan period: follow the path (or spin in place), then scan."""
+        dt = self.config.sensor.scan_period_s
+        if follower is not None:
+            before = self.pose
+            follower.advance(self.world, dt)
+            after = self.pose
+            self.path_length_m += math.hypot(after.x_m - before.x_m, after.y_m - before.y_m)
+        elif spin_rad:
+            self.world.advance(0.0, 0.0, spin_rad / dt, dt)
+        self.sim_time_s = (self.ticks + 1) * dt
+        self.ticks += 1
+        self.scan()
+
+
+class PathFollower:
+    """Turn-then-drive controller along straight waypoints, ending with the goal yaw."""
+
+    def __init__(
+        self, waypoints_xy_m: np.ndarray, goal_yaw_rad: float, *, speed_mps: float,
+        turn_radps: float, tolerance_m: float,
+    ) -> None:
+        self.waypoints = [tuple(map(float, p)) for p in waypoints_xy_m[1:]]
+        self.goal_yaw_rad = goal_yaw_rad
+        self.speed = speed_mps
+        self.turn = turn_radps
+        self.tolerance = tolerance_m
+
+    @property
+    def done(self) -> bool:
+        return not self.waypoints and self.goal_yaw_rad is None
+
+    def advance(self, world: World, dt: float) -> None:
+        remaining = dt
+        while remaining > 1e-9 and not self.done:
+            pose = world.pose
+            if self.waypoints:
+                tx, ty = self.waypoints[0]
+                dx, dy = tx - pose.x_m, ty - pose.y_m
+                dist = math.hypot(dx, dy)
+                if dist <= self.tolerance:
+                    self.waypoints.pop(0)
+                    continue
+                target_yaw = math.atan2(dy, dx)
+            else:
+                assert self.goal_yaw_rad is not None
+                target_yaw = self.goal_yaw_rad
+                dist = 0.0
+            err = wrap_angle(target_yaw - pose.yaw_rad)
+            if abs(err) > 1e-3:
+                t = min(abs(err) / self.turn, remaining)
+                world.advance(0.0, 0.0, math.copysign(self.turn, err), t)
+                remaining -= t
+                continue
+            if not self.waypoints:
+                self.goal_yaw_rad = None
+                continue
+            t = min(dist / self.speed, remaining)
+            c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+            world.advance(self.speed * c, self.speed * s, 0.0, t)
+            remaining -= t
+            if t < 1e-9:
+                break
+
+    def remaining_waypoints(self) -> list[tuple[float, float]]:
+        return list(self.waypoints)

@@ -1,0 +1,202 @@
+"""One decision step of frontier exploration (SPEC section 4): viewpoints, metrics, goal.
+
+Pure with respect to the environment: it reads the map arrays and the robot pose and returns
+a :class:`Decision`. The viewpoint sampler's randomness comes from the generator passed in.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from explorer.config import RunConfig
+from explorer.grid import GridGeometry
+from explorer.metrics import BeamModel, MapLayers, evaluate_positions
+from explorer.planning import astar, distance_field, inflate, shortcut_path
+from explorer.records import FrontierSet, Goal, Pose2D, ViewpointSet
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the planner chose, plus what it looked at."""
+
+    viewpoints: ViewpointSet
+    goal: Goal | None
+    path_cells_ij: np.ndarray  # (P, 2) int64 A* cells from the robot to the goal
+    waypoints_xy_m: np.ndarray  # (K, 2) float64 straight-line waypoints, robot first, goal last
+    timings_s: dict[str, float]
+
+
+def beam_model(config: RunConfig) -> BeamModel:
+    """The metric-side description of the camera and the sensor model."""
+    return BeamModel(
+        fov_rad=config.sensor.fov_rad,
+        n_beams=config.sensor.n_beams,
+        max_range_cells=config.sensor.max_range_m / config.mapping.resolution_m,
+        n_yaws=config.planner.n_yaws,
+        delta_occ=config.mapping.delta_occ,
+        delta_free=config.mapping.delta_free,
+        half_window=config.planner.fsmi_half_window,
+    )
+
+
+def passable_map(
+    occupied: np.ndarray,
+    unknown: np.ndarray,
+    geometry: GridGeometry,
+    pose: Pose2D,
+    robot_radius_m: float,
+) -> np.ndarray:
+    """(H, W) bool cells the robot centre may occupy: not within its radius of occupied/unknown.
+
+    The robot's own footprint stays passable (unless occupied), so that a robot standing
+    closer to an obstacle than the inflation radius can still leave.
+    """
+    radius_cells = robot_radius_m / geometry.resolution_m
+    passable = ~inflate(occupied | unknown, radius_cells)
+    ci, cj = geometry.world_to_cell(pose.x_m, pose.y_m)
+    r = int(math.ceil(radius_cells))
+    i0, i1 = max(0, ci - r), min(geometry.height, ci + r + 1)
+    j0, j1 = max(0, cj - r), min(geometry.width, cj + r + 1)
+    passable[i0:i1, j0:j1] |= ~occupied[i0:i1, j0:j1]
+    return passable
+
+
+def decide(
+    layers: MapLayers,
+    frontiers: FrontierSet,
+    pose: Pose2D,
+    geometry: GridGeometry,
+    config: RunConfig,
+    *,
+    metrics: Sequence[str],
+    rng: np.random.Generator,
+) -> Decision:
+    """Sample viewpoints, score them with ``metrics``, pick the goal by ``config.method``."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    res = geometry.resolution_m
+    pc = config.planner
+    passable = passable_map(
+        layers.occupied, layers.unknown, geometry, pose, config.robot.radius_m
+    )
+    robot_cell = geometry.world_to_cell(pose.x_m, pose.y_m)
+    dist_cells = distance_field(passable, robot_cell)
+    free = ~layers.unknown & ~layers.occupied
+    timings["planning_field_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    xy, owner = [], []
+    for f in range(frontiers.count):
+        cy_m, cx_m = _centroid_world(frontiers.centroids_ij[f], geometry)
+        n = pc.viewpoints_per_frontier
+        # Both draws are made for every frontier so the stream never depends on the map.
+        radius = rng.uniform(pc.viewpoint_min_radius_m, pc.viewpoint_max_radius_m, n)
+        angle = rng.uniform(0.0, 2.0 * math.pi, n)
+        px = cx_m + radius * np.cos(angle)
+        py = cy_m + radius * np.sin(angle)
+        jj = np.floor((px - geometry.origin_x_m) / res).astype(np.int64)
+        ii = np.floor((py - geometry.origin_y_m) / res).astype(np.int64)
+        inside = (ii >= 0) & (jj >= 0) & (ii < geometry.height) & (jj < geometry.width)
+        ok = np.zeros(n, bool)
+        ii_in, jj_in = ii[inside], jj[inside]
+        ok[inside] = (
+            free[ii_in, jj_in] & passable[ii_in, jj_in] & np.isfinite(dist_cells[ii_in, jj_in])
+        )
+        for k in np.flatnonzero(ok):
+            xy.append((px[k], py[k]))
+            owner.append(f)
+    xy_m = np.array(xy, np.float64).reshape(-1, 2)
+    frontier_index = np.array(owner, np.int32)
+    timings["viewpoints_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    uv = np.stack(
+        [(xy_m[:, 0] - geometry.origin_x_m) / res, (xy_m[:, 1] - geometry.origin_y_m) / res],
+        axis=1,
+    )
+    scores = evaluate_positions(layers, uv, list(metrics), beam_model(config)) if len(uv) else {}
+    values: dict[str, np.ndarray] = {}
+    yaw_index: dict[str, np.ndarray] = {}
+    for name in metrics:
+        table = scores.get(name, np.zeros((0, pc.n_yaws)))
+        yaw_index[name] = np.argmax(table, axis=1).astype(np.int8)
+        values[name] = table[np.arange(len(table)), yaw_index[name]].astype(np.float64)
+    if "I_n" in yaw_index and len(uv):
+        # I_n is 1 at every yaw; face the frontier rather than an arbitrary direction.
+        yaw_index["I_n"] = _yaw_towards(xy_m, frontiers.centroids_ij[frontier_index], geometry, pc.n_yaws)
+    viewpoints = ViewpointSet(
+        xy_m=xy_m, frontier_index=frontier_index, values=values, yaw_index=yaw_index
+    )
+    timings["metrics_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    goal = _choose_goal(viewpoints, dist_cells, geometry, config, frontiers.count)
+    path_cells = np.zeros((0, 2), np.int64)
+    waypoints = np.zeros((0, 2), np.float64)
+    if goal is not None:
+        goal_cell = geometry.world_to_cell(goal.pose.x_m, goal.pose.y_m)
+        path_cells, _ = astar(passable, robot_cell, goal_cell)
+        pts = shortcut_path(passable, path_cells)  # (K, 2) (v, u) cell coordinates
+        inner = np.stack(
+            [geometry.origin_x_m + pts[1:-1, 1] * res, geometry.origin_y_m + pts[1:-1, 0] * res],
+            axis=1,
+        )
+        waypoints = np.vstack([[pose.x_m, pose.y_m], inner, [goal.pose.x_m, goal.pose.y_m]])
+    timings["planning_path_s"] = time.perf_counter() - t0
+    return Decision(viewpoints, goal, path_cells, waypoints, timings)
+
+
+def _centroid_world(centroid_ij: np.ndarray, geometry: GridGeometry) -> tuple[float, float]:
+    x, y = geometry.cell_center_m(centroid_ij[0], centroid_ij[1])
+    return y, x
+
+
+def _yaw_towards(
+    xy_m: np.ndarray, centroids_ij: np.ndarray, geometry: GridGeometry, n_yaws: int
+) -> np.ndarray:
+    cx = geometry.origin_x_m + (centroids_ij[:, 1] + 0.5) * geometry.resolution_m
+    cy = geometry.origin_y_m + (centroids_ij[:, 0] + 0.5) * geometry.resolution_m
+    heading = np.arctan2(cy - xy_m[:, 1], cx - xy_m[:, 0])
+    return (np.round(heading / (2 * math.pi / n_yaws)) % n_yaws).astype(np.int8)
+
+
+def _choose_goal(
+    viewpoints: ViewpointSet,
+    dist_cells: np.ndarray,
+    geometry: GridGeometry,
+    config: RunConfig,
+    n_frontiers: int,
+) -> Goal | None:
+    """V_i = best viewpoint of each frontier; the goal maximises U; ties -> lower index."""
+    if viewpoints.count == 0:
+        return None
+    method = config.method
+    value = viewpoints.values[method]
+    res = geometry.resolution_m
+    best: Goal | None = None
+    for f in range(n_frontiers):
+        idx = np.flatnonzero(viewpoints.frontier_index == f)
+        if len(idx) == 0:
+            continue
+        k = int(idx[np.argmax(value[idx])])
+        x, y = viewpoints.xy_m[k]
+        i, j = geometry.world_to_cell(x, y)
+        cost_m = float(dist_cells[i, j]) * res
+        info = float(value[k])
+        utility = info * math.exp(-config.planner.distance_weight_per_m * cost_m)
+        if best is None or utility > best.utility:
+            yaw = 2 * math.pi * int(viewpoints.yaw_index[method][k]) / config.planner.n_yaws
+            best = Goal(
+                frontier_index=f,
+                viewpoint_index=k,
+                pose=Pose2D(float(x), float(y), yaw),
+                information=info,
+                path_cost_m=cost_m,
+                utility=utility,
+            )
+    return best

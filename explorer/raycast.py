@@ -1,0 +1,108 @@
+"""Exact grid traversal (Amanatides & Woo 1987), compiled with numba.
+
+Shared by mapping (scan integration) and the information metrics (beam casting), so that
+both visit exactly the same cells. Coordinates are continuous cell coordinates
+(see :mod:`explorer.grid`): u along columns, v along rows, one unit per cell.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, nogil=True)
+def traverse(
+    u0: float,
+    v0: float,
+    du: float,
+    dv: float,
+    max_t: float,
+    height: int,
+    width: int,
+    out_i: np.ndarray,
+    out_j: np.ndarray,
+) -> int:
+    """Cells crossed by the ray ``(u0, v0) + t (du, dv)`` for ``0 <= t < max_t``.
+
+    (du, dv) must be a unit vector, so t is a distance in cells. The start cell comes first.
+    A cell is listed once, in ray order, when the ray enters it at ``t < max_t``; the ray
+    ends at the grid edge. Writes rows to ``out_i`` and columns to ``out_j`` and returns how
+    many cells were written (at most ``len(out_i)``).
+    """
+    i = int(math.floor(v0))
+    j = int(math.floor(u0))
+    if i < 0 or j < 0 or i >= height or j >= width:
+        return 0
+    cap = out_i.shape[0]
+    inf = 1e300
+    if du > 0.0:
+        step_j = 1
+        t_max_u = (j + 1.0 - u0) / du
+        t_delta_u = 1.0 / du
+    elif du < 0.0:
+        step_j = -1
+        t_max_u = (j - u0) / du
+        t_delta_u = -1.0 / du
+    else:
+        step_j = 0
+        t_max_u = inf
+        t_delta_u = inf
+    if dv > 0.0:
+        step_i = 1
+        t_max_v = (i + 1.0 - v0) / dv
+        t_delta_v = 1.0 / dv
+    elif dv < 0.0:
+        step_i = -1
+        t_max_v = (i - v0) / dv
+        t_delta_v = -1.0 / dv
+    else:
+        step_i = 0
+        t_max_v = inf
+        t_delta_v = inf
+    n = 0
+    while n < cap:
+        out_i[n] = i
+        out_j[n] = j
+        n += 1
+        if t_max_u < t_max_v:
+            t = t_max_u
+            t_max_u += t_delta_u
+            j += step_j
+        else:
+            t = t_max_v
+            t_max_v += t_delta_v
+            i += step_i
+        if t >= max_t or i < 0 or j < 0 or i >= height or j >= width:
+            break
+    return n
+
+
+def max_cells(max_t: float) -> int:
+    """A buffer length that always holds one traversal of length max_t."""
+    return int(2 * math.ceil(max_t) + 4)
+
+
+def traverse_py(
+    u0: float, v0: float, yaw_rad: float, max_t: float, shape: tuple[int, int]
+) -> np.ndarray:
+    """Convenience wrapper: (n, 2) int array of (row, col) along a ray at angle yaw_rad."""
+    buf_i = np.empty(max_cells(max_t), np.int64)
+    buf_j = np.empty_like(buf_i)
+    n = traverse(
+        u0, v0, math.cos(yaw_rad), math.sin(yaw_rad), max_t, shape[0], shape[1], buf_i, buf_j
+    )
+    return np.stack([buf_i[:n], buf_j[:n]], axis=1)
+
+
+def beam_angles(yaw_rad: float, fov_rad: float, n_beams: int) -> np.ndarray:
+    """Beam k points at ``yaw - fov/2 + (k + 0.5) fov / n``: one beam per equal angular bin.
+
+    With this convention, the beams of the 8 yaws ``2*pi*j/8`` of a 90-degree camera with
+    90 beams are exactly 90-beam windows of one set of 360 rays at ``(m + 0.5)`` degrees, so
+    metrics trace the full circle once per position and reuse it for every yaw.
+    """
+    k = np.arange(n_beams, dtype=np.float64)
+    return yaw_rad - fov_rad / 2.0 + (k + 0.5) * (fov_rad / n_beams)

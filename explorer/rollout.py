@@ -1,0 +1,237 @@
+"""The rollout: the one place where the environment and the planner meet.
+
+``rollout(config)`` yields RunStart, then ScanRecord (every scan) and StepRecord (every
+decision) in simulated-time order, then RunSummary. Consumers (recorder sinks, dataset
+builders, analysis of a live run) iterate; the rollout knows nothing about them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Protocol
+
+import numpy as np
+
+from explorer.config import METHODS, PREDICTION_METHODS, RunConfig
+from explorer.env import ExplorationEnv, PathFollower
+from explorer.floorplan import FloorPlan, load_plan
+from explorer.frontiers import detect_frontiers
+from explorer.metrics import MapLayers
+from explorer.planner import Decision, decide, passable_map
+from explorer.planning import line_clear
+from explorer.records import (
+    FrontierSet,
+    PredictionSet,
+    RunStart,
+    RunSummary,
+    ScanRecord,
+    StepRecord,
+)
+
+Record = RunStart | ScanRecord | StepRecord | RunSummary
+
+
+class MapPredictor(Protocol):
+    """What the PI_* metrics need from the prediction model (explorer.prediction.Predictor)."""
+
+    def predict(
+        self,
+        log_odds: np.ndarray,
+        observed: np.ndarray,
+        centroids_ij: np.ndarray,
+        *,
+        seed: int,
+        step: int,
+        n_samples: int = 10,
+    ) -> PredictionSet: ...
+
+
+def metrics_for(config: RunConfig) -> tuple[str, ...]:
+    """Metric names every step of this run computes: the run's own, or all it can."""
+    if not config.score_all:
+        return (config.method,)
+    return METHODS if config.uses_prediction else tuple(
+        m for m in METHODS if m not in PREDICTION_METHODS
+    )
+
+
+def rollout(
+    config: RunConfig,
+    *,
+    plan: FloorPlan | None = None,
+    predictor: MapPredictor | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> Iterator[Record]:
+    """Explore until nothing is left, the time cap, or ``should_stop()`` returns True."""
+    wall0 = time.perf_counter()
+    plan = plan if plan is not None else load_plan(config.env_path)
+    env = ExplorationEnv(config, plan)
+    metrics = metrics_for(config)
+    if any(m in PREDICTION_METHODS for m in metrics) and predictor is None:
+        raise ValueError(f"metrics {metrics} need a predictor")
+    yield RunStart(
+        config=config.to_dict(), plan_json=plan.source_text, geometry=env.geometry, metrics=metrics
+    )
+    cap = config.planner.time_cap_s
+    status = "finished"
+    step = 0
+    # Start: the footprint is already free; one full turn in place, scanning.
+    env.scan()
+    yield _scan_record(env, step)
+    turn_ticks = math.ceil(2 * math.pi / config.robot.angular_speed_radps / config.sensor.scan_period_s)
+    spin = 2 * math.pi / turn_ticks
+    for _ in range(turn_ticks):
+        env.tick(None, spin_rad=spin)
+        yield _scan_record(env, step)
+    while True:
+        if should_stop is not None and should_stop():
+            status = "interrupted"
+            break
+        if env.sim_time_s >= cap - 1e-9:
+            status = "capped"
+            break
+        t_step = time.perf_counter()
+        frontiers, decision, prediction, timings = _decide(env, config, metrics, predictor, step)
+        timings["step_s"] = time.perf_counter() - t_step
+        yield _step_record(env, step, frontiers, decision, prediction, timings)
+        goal = decision.goal
+        if goal is None:
+            break
+        follower = PathFollower(
+            decision.waypoints_xy_m,
+            goal.pose.yaw_rad,
+            speed_mps=config.robot.linear_speed_mps,
+            turn_radps=config.robot.angular_speed_radps,
+            tolerance_m=config.planner.goal_tolerance_m,
+        )
+        goal_cells = frontiers.cells_of(goal.frontier_index)
+        progress: list[tuple[float, float]] = []
+        while True:
+            env.tick(follower)
+            yield _scan_record(env, step)
+            if follower.done:
+                # Reached without seeing a single cell of the goal frontier: a failed attempt.
+                # Frontiers failed max_goal_attempts times are given up (they would trap the
+                # robot in a loop until the time cap).
+                if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
+                    env.attempts[goal_cells[:, 0], goal_cells[:, 1]] += 1
+                break
+            if env.sim_time_s >= cap - 1e-9 or (should_stop is not None and should_stop()):
+                break
+            if env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].all():
+                break
+            if _path_blocked(env, follower):
+                break
+            progress.append((env.pose.x_m, env.pose.y_m))
+            if _stuck(progress, env.config.sensor.scan_period_s):
+                break
+        step += 1
+    yield RunSummary(
+        status=status,
+        exploration_time_s=env.sim_time_s,
+        coverage=float(env.coverage),
+        decision_steps=step + (1 if status == "finished" else 0),
+        path_length_m=env.path_length_m,
+        wall_time_s=time.perf_counter() - wall0,
+    )
+
+
+def _decide(
+    env: ExplorationEnv,
+    config: RunConfig,
+    metrics: Sequence[str],
+    predictor: MapPredictor | None,
+    step: int,
+) -> tuple[FrontierSet, Decision, PredictionSet | None, dict[str, float]]:
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    excluded = env.attempts >= config.planner.max_goal_attempts
+    pose = env.pose
+    frontiers = detect_frontiers(
+        env.map.free,
+        env.map.unknown,
+        env.geometry.world_to_cell(pose.x_m, pose.y_m),
+        min_cells=config.planner.min_frontier_cells,
+        excluded=excluded,
+    )
+    timings["frontiers_s"] = time.perf_counter() - t0
+    prediction = None
+    pred_prob = pred_var = None
+    if predictor is not None and any(m in PREDICTION_METHODS for m in metrics):
+        from explorer.prediction_map import prediction_layers
+
+        t0 = time.perf_counter()
+        prediction = predictor.predict(
+            env.map.log_odds,
+            env.map.observed,
+            frontiers.centroids_ij,
+            seed=env.dropout_seed,
+            step=step,
+            n_samples=config.prediction.n_samples,
+        )
+        timings["network_s"] = time.perf_counter() - t0
+        pred_prob, pred_var = prediction_layers(env.map.probabilities(), env.map.unknown, prediction)
+    t0 = time.perf_counter()
+    layers = MapLayers.from_map(env.map.log_odds, env.map.observed, pred_prob, pred_var)
+    timings["layers_s"] = time.perf_counter() - t0
+    decision = decide(
+        layers, frontiers, pose, env.geometry, config, metrics=metrics, rng=env.viewpoint_rng
+    )
+    timings.update(decision.timings_s)
+    return frontiers, decision, prediction, timings
+
+
+def _path_blocked(env: ExplorationEnv, follower: PathFollower) -> bool:
+    """True when a newly seen obstacle lies on the rest of the path."""
+    g = env.geometry
+    pose = env.pose
+    # Unknown cells do not block here: the path was planned through known free space.
+    passable = passable_map(
+        env.map.occupied, np.zeros(g.shape, bool), g, pose, env.config.robot.radius_m
+    )
+    pts = [(pose.x_m, pose.y_m), *follower.remaining_waypoints()]
+    for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:], strict=True):
+        u0, v0 = g.world_to_cell_uv(x0, y0)
+        u1, v1 = g.world_to_cell_uv(x1, y1)
+        if not line_clear(passable, u0, v0, u1, v1):
+            return True
+    return False
+
+
+def _stuck(progress: list[tuple[float, float]], period_s: float, window_s: float = 3.0) -> bool:
+    """No more than 5 cm of movement over the last few seconds while a path is left."""
+    n = int(round(window_s / period_s))
+    if len(progress) <= n:
+        return False
+    (x0, y0), (x1, y1) = progress[-n - 1], progress[-1]
+    return math.hypot(x1 - x0, y1 - y0) < 0.05
+
+
+def _scan_record(env: ExplorationEnv, step: int) -> ScanRecord:
+    return ScanRecord(sim_time_s=env.sim_time_s, step=step, pose=env.pose, coverage=env.coverage)
+
+
+def _step_record(
+    env: ExplorationEnv,
+    step: int,
+    frontiers: FrontierSet,
+    decision: Decision,
+    prediction: PredictionSet | None,
+    timings: dict[str, float],
+) -> StepRecord:
+    return StepRecord(
+        step=step,
+        sim_time_s=env.sim_time_s,
+        coverage=env.coverage,
+        pose=env.pose,
+        log_odds=env.map.log_odds.copy(),
+        observed=env.map.observed.copy(),
+        frontiers=frontiers,
+        viewpoints=decision.viewpoints,
+        goal=decision.goal,
+        path_xy_m=decision.waypoints_xy_m,
+        prediction=prediction,
+        timings_s=timings,
+    )

@@ -1,0 +1,107 @@
+"""The physical world: pymunk static walls, the circular robot body and the depth camera.
+
+The camera is reduced to one horizontal scan line of n beams; each beam is a pymunk segment
+query against the walls (the robot's own shape is filtered out). Range noise comes from the
+generator handed in, never from a global RNG.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from explorer.config import RobotConfig, SensorConfig
+from explorer.raycast import beam_angles
+from explorer.records import Pose2D
+
+_WALLS = 0b01
+_ROBOT = 0b10
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One depth scan in the world frame."""
+
+    origin_x_m: float
+    origin_y_m: float
+    angles_rad: np.ndarray  # (n,) float64 world-frame beam directions
+    ranges_m: np.ndarray  # (n,) float64 measured range (noisy), max range where no hit
+    hits: np.ndarray  # (n,) bool, False = nothing within max range
+
+
+class World:
+    """pymunk space with the floor plan's walls and the robot; owns the true robot pose."""
+
+    def __init__(
+        self,
+        segments_m: np.ndarray,
+        *,
+        robot: RobotConfig,
+        sensor: SensorConfig,
+        start: Pose2D,
+        noise_rng: np.random.Generator,
+    ) -> None:
+        """``segments_m`` is (N, 4) float64 x1, y1, x2, y2 of every wall segment."""
+        self.robot_config = robot
+        self.sensor = sensor
+        self._noise_rng = noise_rng
+        self.space = pymunk.Space()
+        for x1, y1, x2, y2 in np.asarray(segments_m, np.float64):
+            wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2), 0.0)
+            wall.filter = pymunk.ShapeFilter(categories=_WALLS)
+            wall.friction = 0.0
+            self.space.add(wall)
+        # Infinite moment: contacts never spin the body; yaw is integrated by the controller.
+        self.body = pymunk.Body(1.0, float("inf"))
+        self.body.position = (start.x_m, start.y_m)
+        shape = pymunk.Circle(self.body, robot.radius_m)
+        shape.filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_WALLS)
+        shape.friction = 0.0
+        self.space.add(self.body, shape)
+        self.yaw_rad = float(start.yaw_rad)
+        self._query_filter = pymunk.ShapeFilter(mask=_WALLS)
+        self.segment_queries = 0
+
+    @property
+    def pose(self) -> Pose2D:
+        x, y = self.body.position
+        return Pose2D(float(x), float(y), self.yaw_rad)
+
+    def advance(self, vx_mps: float, vy_mps: float, omega_radps: float, dt_s: float) -> None:
+        """Move for dt seconds with the given world-frame velocity and turn rate."""
+        n = self.robot_config.physics_substeps
+        h = dt_s / n
+        for _ in range(n):
+            self.body.velocity = (vx_mps, vy_mps)
+            self.space.step(h)
+        self.body.velocity = (0.0, 0.0)
+        self.yaw_rad = wrap_angle(self.yaw_rad + omega_radps * dt_s)
+
+    def scan(self) -> Scan:
+        """One scan from the robot centre with Gaussian range noise."""
+        s = self.sensor
+        x, y = self.body.position
+        angles = beam_angles(self.yaw_rad, s.fov_rad, s.n_beams)
+        ranges = np.full(s.n_beams, s.max_range_m)
+        hits = np.zeros(s.n_beams, bool)
+        for k, a in enumerate(angles):
+            end = (x + s.max_range_m * math.cos(a), y + s.max_range_m * math.sin(a))
+            info = self.space.segment_query_first((x, y), end, 0.0, self._query_filter)
+            if info is not None:
+                ranges[k] = info.alpha * s.max_range_m
+                hits[k] = True
+        self.segment_queries += s.n_beams
+        # Noise is drawn for every beam so the stream does not depend on what was hit.
+        noise = self._noise_rng.normal(0.0, s.range_noise_std_m, s.n_beams)
+        noisy = np.clip(ranges + noise, 0.0, s.max_range_m)
+        ranges = np.where(hits, noisy, s.max_range_m)
+        hits = hits & (noisy < s.max_range_m)
+        return Scan(float(x), float(y), angles, ranges, hits)
+
+
+def wrap_angle(a: float) -> float:
+    """Angle in [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
