@@ -135,6 +135,11 @@ class PlannerConfig:
     """Frontier groups smaller than this are dropped."""
     viewpoints_per_frontier: int = 24
     """Candidate positions sampled around each frontier centroid."""
+    viewpoint_max_batches: int = 4
+    """A frontier none of whose candidates is kept draws another batch, up to this many.
+
+    Without it, termination ("no frontier with a reachable viewpoint") would be a coin flip
+    for frontiers in cluttered corners where few samples land in free, reachable space."""
     viewpoint_min_radius_m: float = 0.5
     """Inner radius of the sampling annulus."""
     viewpoint_max_radius_m: float = 2.5
@@ -149,7 +154,7 @@ class PlannerConfig:
     """A run stops (not finished) at this simulated time."""
     goal_tolerance_m: float = 0.1
     """The goal position is reached within this distance."""
-    max_goal_attempts: int = 2
+    max_goal_attempts: int = 4
     """Times a frontier may be chosen and reached without being cleared before it is given up."""
 
     def __post_init__(self) -> None:
@@ -157,6 +162,7 @@ class PlannerConfig:
             self,
             "min_frontier_cells",
             "viewpoints_per_frontier",
+            "viewpoint_max_batches",
             "viewpoint_max_radius_m",
             "n_yaws",
             "time_cap_s",

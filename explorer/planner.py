@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from explorer.config import RunConfig
+from explorer.config import PlannerConfig, RunConfig
 from explorer.grid import GridGeometry
 from explorer.metrics import BeamModel, MapLayers, evaluate_positions
-from explorer.planning import astar, distance_field, inflate, shortcut_path
+from explorer.planning import astar, distance_field, inflate, sees_any, shortcut_path
 from explorer.records import FrontierSet, Goal, Pose2D, ViewpointSet
 
 
@@ -87,29 +87,28 @@ def decide(
     robot_cell = geometry.world_to_cell(pose.x_m, pose.y_m)
     dist_cells = distance_field(passable, robot_cell)
     free = ~layers.unknown & ~layers.occupied
+    max_range_cells = config.sensor.max_range_m / res
     timings["planning_field_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     xy, owner = [], []
     for f in range(frontiers.count):
-        cy_m, cx_m = _centroid_world(frontiers.centroids_ij[f], geometry)
-        n = pc.viewpoints_per_frontier
-        # Both draws are made for every frontier so the stream never depends on the map.
-        radius = rng.uniform(pc.viewpoint_min_radius_m, pc.viewpoint_max_radius_m, n)
-        angle = rng.uniform(0.0, 2.0 * math.pi, n)
-        px = cx_m + radius * np.cos(angle)
-        py = cy_m + radius * np.sin(angle)
-        jj = np.floor((px - geometry.origin_x_m) / res).astype(np.int64)
-        ii = np.floor((py - geometry.origin_y_m) / res).astype(np.int64)
-        inside = (ii >= 0) & (jj >= 0) & (ii < geometry.height) & (jj < geometry.width)
-        ok = np.zeros(n, bool)
-        ii_in, jj_in = ii[inside], jj[inside]
-        ok[inside] = (
-            free[ii_in, jj_in] & passable[ii_in, jj_in] & np.isfinite(dist_cells[ii_in, jj_in])
-        )
-        for k in np.flatnonzero(ok):
-            xy.append((px[k], py[k]))
-            owner.append(f)
+        for _ in range(pc.viewpoint_max_batches):
+            kept = _sample_positions(
+                frontiers.centroids_ij[f],
+                _sight_targets(frontiers.cells_of(f)),
+                geometry,
+                pc,
+                free & passable,
+                dist_cells,
+                layers.occupied,
+                max_range_cells,
+                rng,
+            )
+            xy.extend(kept)
+            owner.extend([f] * len(kept))
+            if kept:
+                break
     xy_m = np.array(xy, np.float64).reshape(-1, 2)
     frontier_index = np.array(owner, np.int32)
     timings["viewpoints_s"] = time.perf_counter() - t0
@@ -149,6 +148,53 @@ def decide(
         waypoints = np.vstack([[pose.x_m, pose.y_m], inner, [goal.pose.x_m, goal.pose.y_m]])
     timings["planning_path_s"] = time.perf_counter() - t0
     return Decision(viewpoints, goal, path_cells, waypoints, timings)
+
+
+def _sight_targets(cells_ij: np.ndarray, most: int = 16) -> np.ndarray:
+    """Up to ``most`` cells spread evenly along a frontier, for the visibility test."""
+    if len(cells_ij) <= most:
+        return cells_ij.astype(np.int64)
+    idx = np.linspace(0, len(cells_ij) - 1, most).round().astype(np.int64)
+    return cells_ij[idx].astype(np.int64)
+
+
+def _sample_positions(
+    centroid_ij: np.ndarray,
+    targets_ij: np.ndarray,
+    geometry: GridGeometry,
+    pc: PlannerConfig,
+    allowed: np.ndarray,
+    dist_cells: np.ndarray,
+    occupied: np.ndarray,
+    max_range_cells: float,
+    rng: np.random.Generator,
+) -> list[tuple[float, float]]:
+    """One batch of candidates, uniform in polar coordinates; the kept ones, in draw order.
+
+    Kept: free, clear of occupied/unknown cells by the robot radius (``allowed``), reachable
+    (finite ``dist_cells``), and -- the paper's "viewpoints that can observe the frontier" --
+    with a line of sight within sensor range to at least one cell of the frontier.
+    """
+    cy_m, cx_m = _centroid_world(centroid_ij, geometry)
+    n = pc.viewpoints_per_frontier
+    # Both draws are made for the whole batch so the stream never depends on the map.
+    radius = rng.uniform(pc.viewpoint_min_radius_m, pc.viewpoint_max_radius_m, n)
+    angle = rng.uniform(0.0, 2.0 * math.pi, n)
+    px = cx_m + radius * np.cos(angle)
+    py = cy_m + radius * np.sin(angle)
+    res = geometry.resolution_m
+    jj = np.floor((px - geometry.origin_x_m) / res).astype(np.int64)
+    ii = np.floor((py - geometry.origin_y_m) / res).astype(np.int64)
+    inside = (ii >= 0) & (jj >= 0) & (ii < geometry.height) & (jj < geometry.width)
+    ok = np.zeros(n, bool)
+    ok[inside] = allowed[ii[inside], jj[inside]] & np.isfinite(dist_cells[ii[inside], jj[inside]])
+    out = []
+    for k in np.flatnonzero(ok):
+        u = (px[k] - geometry.origin_x_m) / res
+        v = (py[k] - geometry.origin_y_m) / res
+        if sees_any(occupied, u, v, targets_ij, max_range_cells):
+            out.append((float(px[k]), float(py[k])))
+    return out
 
 
 def _centroid_world(centroid_ij: np.ndarray, geometry: GridGeometry) -> tuple[float, float]:

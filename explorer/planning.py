@@ -190,3 +190,57 @@ def _shortcut_indices(passable: np.ndarray, pts: np.ndarray) -> np.ndarray:
         n_kept += 1
         k = nxt
     return kept[:n_kept]
+
+
+def polyline_cells(points_uv: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(N, 2) int64 unique (row, col) cells crossed by the polyline through ``points_uv``."""
+    out = []
+    for (u0, v0), (u1, v1) in zip(points_uv[:-1], points_uv[1:], strict=True):
+        du, dv = u1 - u0, v1 - v0
+        length = math.hypot(du, dv)
+        if length < 1e-12:
+            continue
+        buf_i = np.empty(2 * int(math.ceil(length)) + 8, np.int64)
+        buf_j = np.empty_like(buf_i)
+        n = traverse(u0, v0, du / length, dv / length, length, shape[0], shape[1], buf_i, buf_j)
+        out.append(np.stack([buf_i[:n], buf_j[:n]], axis=1))
+    if not out:
+        return np.zeros((0, 2), np.int64)
+    return np.unique(np.concatenate(out), axis=0)
+
+
+@nb.njit(cache=True, nogil=True)
+def sees_any(
+    occupied: np.ndarray, u0: float, v0: float, targets_ij: np.ndarray, max_range_cells: float
+) -> bool:
+    """True if a straight line from (u0, v0) reaches the centre of one of ``targets_ij``.
+
+    The line may cross free and unknown cells but no occupied cell, and the target must lie
+    within the sensor range. Used to keep only viewpoints that can observe their frontier.
+    """
+    h, w = occupied.shape
+    buf_i = np.empty(2 * int(math.ceil(max_range_cells)) + 8, np.int64)
+    buf_j = np.empty_like(buf_i)
+    for k in range(targets_ij.shape[0]):
+        ti = targets_ij[k, 0]
+        tj = targets_ij[k, 1]
+        du = tj + 0.5 - u0
+        dv = ti + 0.5 - v0
+        length = math.sqrt(du * du + dv * dv)
+        if length > max_range_cells:
+            continue
+        if length < 1e-9:
+            return True
+        n = traverse(u0, v0, du / length, dv / length, length, h, w, buf_i, buf_j)
+        clear = True
+        for m in range(n):
+            i = buf_i[m]
+            j = buf_j[m]
+            if i == ti and j == tj:
+                break
+            if occupied[i, j]:
+                clear = False
+                break
+        if clear:
+            return True
+    return False

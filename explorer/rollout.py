@@ -19,8 +19,8 @@ from explorer.env import ExplorationEnv, PathFollower
 from explorer.floorplan import FloorPlan, load_plan
 from explorer.frontiers import detect_frontiers
 from explorer.metrics import MapLayers
-from explorer.planner import Decision, decide, passable_map
-from explorer.planning import line_clear
+from explorer.planner import Decision, decide
+from explorer.planning import inflate, polyline_cells
 from explorer.records import (
     FrontierSet,
     PredictionSet,
@@ -107,14 +107,18 @@ def rollout(
             tolerance_m=config.planner.goal_tolerance_m,
         )
         goal_cells = frontiers.cells_of(goal.frontier_index)
+        watch = PathWatch(env, decision.waypoints_xy_m)
         progress: list[tuple[float, float]] = []
         while True:
             env.tick(follower)
             yield _scan_record(env, step)
             if follower.done:
-                # Reached without seeing a single cell of the goal frontier: a failed attempt.
-                # Frontiers failed max_goal_attempts times are given up (they would trap the
-                # robot in a loop until the time cap).
+                if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
+                    # Reached without seeing any cell of the goal frontier (the metric's best
+                    # yaw looked elsewhere): turn to face the frontier, scanning.
+                    yield from _look_at(env, follower, frontiers.centroids_ij[goal.frontier_index], step)
+                # Still nothing seen: a failed attempt. Frontiers that fail
+                # max_goal_attempts times are given up, else they trap the robot until the cap.
                 if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
                     env.attempts[goal_cells[:, 0], goal_cells[:, 1]] += 1
                 break
@@ -122,7 +126,7 @@ def rollout(
                 break
             if env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].all():
                 break
-            if _path_blocked(env, follower):
+            if watch.blocked(env):
                 break
             progress.append((env.pose.x_m, env.pose.y_m))
             if _stuck(progress, env.config.sensor.scan_period_s):
@@ -183,21 +187,50 @@ def _decide(
     return frontiers, decision, prediction, timings
 
 
-def _path_blocked(env: ExplorationEnv, follower: PathFollower) -> bool:
-    """True when a newly seen obstacle lies on the rest of the path."""
-    g = env.geometry
+def _look_at(
+    env: ExplorationEnv, follower: PathFollower, centroid_ij: np.ndarray, step: int
+) -> Iterator[ScanRecord]:
+    x, y = env.geometry.cell_center_m(centroid_ij[0], centroid_ij[1])
     pose = env.pose
-    # Unknown cells do not block here: the path was planned through known free space.
-    passable = passable_map(
-        env.map.occupied, np.zeros(g.shape, bool), g, pose, env.config.robot.radius_m
-    )
-    pts = [(pose.x_m, pose.y_m), *follower.remaining_waypoints()]
-    for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:], strict=True):
-        u0, v0 = g.world_to_cell_uv(x0, y0)
-        u1, v1 = g.world_to_cell_uv(x1, y1)
-        if not line_clear(passable, u0, v0, u1, v1):
-            return True
-    return False
+    follower.goal_yaw_rad = math.atan2(y - pose.y_m, x - pose.x_m)
+    while not follower.done and env.sim_time_s < env.config.planner.time_cap_s - 1e-9:
+        env.tick(follower)
+        yield _scan_record(env, step)
+
+
+class PathWatch:
+    """Detects a path that became blocked: an obstacle seen after planning on its cells.
+
+    Only obstacles that appear after planning count (the planner already avoided the
+    others), and only farther than the robot radius + one cell from the robot, so that the
+    robot's own surroundings never trigger an endless replanning loop.
+    """
+
+    def __init__(self, env: ExplorationEnv, waypoints_xy_m: np.ndarray) -> None:
+        g = env.geometry
+        uv = np.stack(
+            [
+                (waypoints_xy_m[:, 0] - g.origin_x_m) / g.resolution_m,
+                (waypoints_xy_m[:, 1] - g.origin_y_m) / g.resolution_m,
+            ],
+            axis=1,
+        )
+        self.cells = polyline_cells(uv, g.shape)
+        self.radius_cells = env.config.robot.radius_m / g.resolution_m
+        self.before = self._blocked(env)
+
+    def _blocked(self, env: ExplorationEnv) -> np.ndarray:
+        inflated = inflate(env.map.occupied, self.radius_cells)
+        return inflated[self.cells[:, 0], self.cells[:, 1]]
+
+    def blocked(self, env: ExplorationEnv) -> bool:
+        new = self._blocked(env) & ~self.before
+        if not new.any():
+            return False
+        g = env.geometry
+        u, v = g.world_to_cell_uv(env.pose.x_m, env.pose.y_m)
+        d = np.hypot(self.cells[new, 1] + 0.5 - u, self.cells[new, 0] + 0.5 - v)
+        return bool((d > self.radius_cells + 1.0).any())
 
 
 def _stuck(progress: list[tuple[float, float]], period_s: float, window_s: float = 3.0) -> bool:
