@@ -201,7 +201,9 @@ class PredictionConfig:
     def __post_init__(self) -> None:
         _positive(self, "n_samples")
         if self.device not in ("cpu", "cuda", "auto"):
-            raise InputError(f"PredictionConfig.device must be cpu, cuda or auto, got {self.device!r}")
+            raise InputError(
+                f"PredictionConfig.device must be cpu, cuda or auto, got {self.device!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -211,11 +213,11 @@ class RunConfig:
     env_path: str
     """HouseExpo-format JSON floor plan."""
     method: str = "I_m"
-    """Information metric that chooses the goal: one of I_n, I_v, I_m, PI_v, PI_var1, PI_var2, PI_m."""
+    """Metric that chooses the goal: I_n, I_v, I_m, PI_v, PI_var1, PI_var2 or PI_m."""
     seed: int = 0
     """Run seed; every random stream derives from it through SeedSequence."""
     score_all: bool = False
-    """Score every viewpoint with all metrics the run can compute (the goal still follows method)."""
+    """Score every viewpoint with every metric the run can compute (goal follows method)."""
     robot: RobotConfig = field(default_factory=RobotConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
@@ -224,9 +226,7 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
-            raise InputError(
-                f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}"
-            )
+            raise InputError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"RunConfig.seed must be a non-negative integer, got {self.seed!r}")
 

@@ -116,11 +116,18 @@ class PathFollower:
     """Turn-then-drive controller along straight waypoints, ending with the goal yaw."""
 
     def __init__(
-        self, waypoints_xy_m: np.ndarray, goal_yaw_rad: float, *, speed_mps: float,
-        turn_radps: float, tolerance_m: float,
+        self,
+        waypoints_xy_m: np.ndarray,
+        goal_yaw_rad: float,
+        *,
+        speed_mps: float,
+        turn_radps: float,
+        tolerance_m: float,
     ) -> None:
-        self.waypoints = [tuple(map(float, p)) for p in waypoints_xy_m[1:]]
-        self.goal_yaw_rad = goal_yaw_rad
+        self.waypoints: list[tuple[float, float]] = [
+            (float(p[0]), float(p[1])) for p in waypoints_xy_m[1:]
+        ]
+        self.goal_yaw_rad: float | None = goal_yaw_rad
         self.speed = speed_mps
         self.turn = turn_radps
         self.tolerance = tolerance_m

@@ -35,7 +35,10 @@ class GridGeometry:
 
     def world_to_cell_uv(self, x_m: float, y_m: float) -> tuple[float, float]:
         """Continuous cell coordinates (u along columns, v along rows)."""
-        return ((x_m - self.origin_x_m) / self.resolution_m, (y_m - self.origin_y_m) / self.resolution_m)
+        return (
+            (x_m - self.origin_x_m) / self.resolution_m,
+            (y_m - self.origin_y_m) / self.resolution_m,
+        )
 
     def world_to_cell(self, x_m: float, y_m: float) -> tuple[int, int]:
         """Integer (row, col) of the cell holding the point (may lie outside the grid)."""

@@ -81,9 +81,7 @@ def decide(
     t0 = time.perf_counter()
     res = geometry.resolution_m
     pc = config.planner
-    passable = passable_map(
-        layers.occupied, layers.unknown, geometry, pose, config.robot.radius_m
-    )
+    passable = passable_map(layers.occupied, layers.unknown, geometry, pose, config.robot.radius_m)
     robot_cell = geometry.world_to_cell(pose.x_m, pose.y_m)
     dist_cells = distance_field(passable, robot_cell)
     free = ~layers.unknown & ~layers.occupied
@@ -127,7 +125,9 @@ def decide(
         values[name] = table[np.arange(len(table)), yaw_index[name]].astype(np.float64)
     if "I_n" in yaw_index and len(uv):
         # I_n is 1 at every yaw; face the frontier rather than an arbitrary direction.
-        yaw_index["I_n"] = _yaw_towards(xy_m, frontiers.centroids_ij[frontier_index], geometry, pc.n_yaws)
+        yaw_index["I_n"] = _yaw_towards(
+            xy_m, frontiers.centroids_ij[frontier_index], geometry, pc.n_yaws
+        )
     viewpoints = ViewpointSet(
         xy_m=xy_m, frontier_index=frontier_index, values=values, yaw_index=yaw_index
     )

@@ -48,13 +48,13 @@ class MapPredictor(Protocol):
     ) -> PredictionSet: ...
 
 
-def metrics_for(config: RunConfig) -> tuple[str, ...]:
-    """Metric names every step of this run computes: the run's own, or all it can."""
+def metrics_for(config: RunConfig, *, with_prediction: bool) -> tuple[str, ...]:
+    """Metric names every step computes: the run's own, or (score_all) all it can compute."""
     if not config.score_all:
         return (config.method,)
-    return METHODS if config.uses_prediction else tuple(
-        m for m in METHODS if m not in PREDICTION_METHODS
-    )
+    if with_prediction:
+        return METHODS
+    return tuple(m for m in METHODS if m not in PREDICTION_METHODS)
 
 
 def rollout(
@@ -68,9 +68,9 @@ def rollout(
     wall0 = time.perf_counter()
     plan = plan if plan is not None else load_plan(config.env_path)
     env = ExplorationEnv(config, plan)
-    metrics = metrics_for(config)
-    if any(m in PREDICTION_METHODS for m in metrics) and predictor is None:
-        raise ValueError(f"metrics {metrics} need a predictor")
+    metrics = metrics_for(config, with_prediction=predictor is not None)
+    if config.method in PREDICTION_METHODS and predictor is None:
+        raise ValueError(f"method {config.method} needs a predictor")
     yield RunStart(
         config=config.to_dict(), plan_json=plan.source_text, geometry=env.geometry, metrics=metrics
     )
@@ -80,7 +80,9 @@ def rollout(
     # Start: the footprint is already free; one full turn in place, scanning.
     env.scan()
     yield _scan_record(env, step)
-    turn_ticks = math.ceil(2 * math.pi / config.robot.angular_speed_radps / config.sensor.scan_period_s)
+    turn_ticks = math.ceil(
+        2 * math.pi / config.robot.angular_speed_radps / config.sensor.scan_period_s
+    )
     spin = 2 * math.pi / turn_ticks
     for _ in range(turn_ticks):
         env.tick(None, spin_rad=spin)
@@ -116,7 +118,9 @@ def rollout(
                 if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
                     # Reached without seeing any cell of the goal frontier (the metric's best
                     # yaw looked elsewhere): turn to face the frontier, scanning.
-                    yield from _look_at(env, follower, frontiers.centroids_ij[goal.frontier_index], step)
+                    yield from _look_at(
+                        env, follower, frontiers.centroids_ij[goal.frontier_index], step
+                    )
                 # Still nothing seen: a failed attempt. Frontiers that fail
                 # max_goal_attempts times are given up, else they trap the robot until the cap.
                 if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
@@ -176,7 +180,9 @@ def _decide(
             n_samples=config.prediction.n_samples,
         )
         timings["network_s"] = time.perf_counter() - t0
-        pred_prob, pred_var = prediction_layers(env.map.probabilities(), env.map.unknown, prediction)
+        pred_prob, pred_var = prediction_layers(
+            env.map.probabilities(), env.map.unknown, prediction
+        )
     t0 = time.perf_counter()
     layers = MapLayers.from_map(env.map.log_odds, env.map.observed, pred_prob, pred_var)
     timings["layers_s"] = time.perf_counter() - t0

@@ -176,7 +176,5 @@ def run_command(
         weights=weights,
         device=device,
     )
-    result = run_experiment(
-        config, out, name=name, rrd=rrd, overwrite=overwrite, progress=progress
-    )
+    result = run_experiment(config, out, name=name, rrd=rrd, overwrite=overwrite, progress=progress)
     print(format_summary(result))

@@ -1,0 +1,19 @@
+"""Shared fixtures: tiny plans and single-threaded numerics."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture
+def two_rooms_path() -> Path:
+    """A 4 m x 3 m plan: two rooms split by a thin wall with a 1.2 m opening."""
+    return DATA / "two_rooms.json"
