@@ -1,0 +1,67 @@
+"""``explog bench``: print the project's benchmarks, one block per section.
+
+Each section is a function that measures and prints its own block; :data:`SECTIONS` lists them
+in print order. To add one, write ``def _my_section() -> None`` (printing its block, numbers
+from a plain function elsewhere that tests can call) and append
+``BenchSection("name", "one-line help", _my_section)`` to :data:`SECTIONS`.
+``--only NAME`` runs a single section.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import typer
+
+from explog.app import app, handles_input_errors
+from explorer.errors import InputError
+
+
+@dataclass(frozen=True)
+class BenchSection:
+    """One block of ``explog bench``."""
+
+    name: str
+    help: str
+    run: Callable[[], None]  # measures and prints the block
+
+
+def _metrics_section() -> None:
+    from explorer.benchmarks import format_metrics_bench, run_metrics_bench
+
+    print(format_metrics_bench(run_metrics_bench()))
+
+
+SECTIONS: list[BenchSection] = [
+    BenchSection(
+        "metrics",
+        "score every candidate viewpoint with I_v and I_m: compiled kernels vs numpy reference",
+        _metrics_section,
+    ),
+]
+
+
+def run_bench(only: str | None = None) -> list[str]:
+    """Run every section (or only the named one) and return the names run."""
+    names = [section.name for section in SECTIONS]
+    if only is not None and only not in names:
+        raise InputError(f"unknown bench section {only!r}; choose one of {', '.join(names)}")
+    chosen = [s for s in SECTIONS if only is None or s.name == only]
+    for k, section in enumerate(chosen):
+        if k:
+            print()
+        print(f"== {section.name}: {section.help}")
+        section.run()
+    return [s.name for s in chosen]
+
+
+@app.command("bench")
+@handles_input_errors
+def bench(
+    only: str | None = typer.Option(
+        None, "--only", help="Run one section: " + ", ".join(s.name for s in SECTIONS) + "."
+    ),
+) -> None:
+    """Print benchmark figures (single-threaded), one block per section."""
+    run_bench(only)

@@ -1,0 +1,268 @@
+"""HouseExpo floor plans: parsing, validation and writing.
+
+A plan is one outer polygon (``verts``, metres, not closed) whose inside is free space. Interior
+walls are thin notches of that polygon and door openings are gaps, exactly as in HouseExpo
+(SPEC section 2), so a real HouseExpo file loads unchanged. Every malformed input raises
+:class:`explorer.errors.InputError` with a one-line message naming the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from explorer.errors import InputError
+
+REQUIRED_KEYS = ("verts", "id", "room_category", "room_num", "bbox")
+"""Top-level keys of a HouseExpo plan, in the order the dataset writes them."""
+
+_BBOX_TOL_M = 1e-3
+"""How far a vertex may lie outside the declared bbox (HouseExpo bboxes are exact)."""
+
+
+@dataclass(frozen=True, eq=False)
+class FloorPlan:
+    """A validated floor plan. The polygon is simple, non-degenerate and inside ``bbox``."""
+
+    plan_id: str
+    """HouseExpo ``id`` (a hash for real plans, ``gen-<seed>`` for generated ones)."""
+    verts: np.ndarray
+    """(N, 2) float64 outer polygon in metres, not closed (the last vertex is not repeated)."""
+    room_category: dict[str, list[list[float]]]
+    """Room name -> list of [x1, y1, x2, y2] room boxes in metres (informational only)."""
+    room_num: int
+    """Number of rooms as declared by the file."""
+    bbox_min: tuple[float, float]
+    """Declared bbox minimum (x, y) in metres; the grid origin is this minus the margin."""
+    bbox_max: tuple[float, float]
+    """Declared bbox maximum (x, y) in metres."""
+    source_text: str
+    """The JSON text verbatim, for run metadata."""
+
+    def segments(self) -> np.ndarray:
+        """(N, 4) float64 ``x1, y1, x2, y2`` of every polygon edge, closing edge included."""
+        nxt = np.roll(self.verts, -1, axis=0)
+        return np.concatenate([self.verts, nxt], axis=1)
+
+    @property
+    def area_m2(self) -> float:
+        """Area of the free space (the polygon) in square metres."""
+        return abs(_signed_area(self.verts))
+
+
+def _signed_area(verts: np.ndarray) -> float:
+    x, y = verts[:, 0], verts[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _number(value: Any, what: str, source: str) -> float:
+    # bool is an int subclass; a plan with `true` as a coordinate is malformed, not 1.0.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{source}: {what} must be a number, got {value!r}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise InputError(f"{source}: {what} must be finite, got {value!r}")
+    return out
+
+
+def _point(value: Any, what: str, source: str) -> tuple[float, float]:
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise InputError(f"{source}: {what} must be a pair [x, y], got {value!r}")
+    return (_number(value[0], what, source), _number(value[1], what, source))
+
+
+def _check_simple(verts: np.ndarray, source: str) -> None:
+    """Raise unless the closed polygon is simple: no edge touches a non-adjacent edge and no
+    two consecutive edges fold back onto each other."""
+    n = len(verts)
+    p = verts
+    q = np.roll(verts, -1, axis=0)
+    d = q - p
+    length = np.hypot(d[:, 0], d[:, 1])
+    scale = max(float(np.ptp(verts[:, 0])), float(np.ptp(verts[:, 1])), 1e-12)
+    if np.any(length <= 1e-9 * scale):
+        k = int(np.argmax(length <= 1e-9 * scale))
+        raise InputError(
+            f"{source}: vertices {k} and {(k + 1) % n} coincide (zero-length edge); "
+            "remove the repeated vertex (HouseExpo polygons are not closed)"
+        )
+    # Consecutive edges pointing back along each other make a zero-width spike.
+    d_next = np.roll(d, -1, axis=0)
+    cross_next = d[:, 0] * d_next[:, 1] - d[:, 1] * d_next[:, 0]
+    dot_next = np.sum(d * d_next, axis=1)
+    eps_cross = 1e-12 * scale * scale
+    spike = (np.abs(cross_next) <= eps_cross) & (dot_next < 0)
+    if np.any(spike):
+        k = int(np.argmax(spike))
+        raise InputError(
+            f"{source}: the polygon folds back on itself at vertex {(k + 1) % n} "
+            "(degenerate spike); the outline must be a simple polygon"
+        )
+    if n <= 3:
+        return
+    # All pairs of non-adjacent edges, in row chunks to bound memory for large plans.
+    idx = np.arange(n)
+    chunk = 256
+    for start in range(0, n, chunk):
+        i = idx[start : start + chunk, None]
+        j = idx[None, :]
+        pair = (j > i + 1) & ~((i == 0) & (j == n - 1))
+        ii, jj = np.nonzero(pair)
+        if ii.size == 0:
+            continue
+        ii = ii + start
+        a, b, c, e = p[ii], q[ii], p[jj], q[jj]
+
+        def orient(o: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+            v = (s[:, 0] - o[:, 0]) * (t[:, 1] - o[:, 1]) - (s[:, 1] - o[:, 1]) * (
+                t[:, 0] - o[:, 0]
+            )
+            v[np.abs(v) <= eps_cross] = 0.0
+            return np.sign(v)
+
+        o1, o2, o3, o4 = orient(a, b, c), orient(a, b, e), orient(c, e, a), orient(c, e, b)
+        proper = (o1 * o2 < 0) & (o3 * o4 < 0)
+
+        def on_seg(o: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+            # t is collinear with o-s; is it inside the segment's bounding box?
+            tol = 1e-12 * scale
+            return (
+                (np.minimum(o[:, 0], s[:, 0]) - tol <= t[:, 0])
+                & (t[:, 0] <= np.maximum(o[:, 0], s[:, 0]) + tol)
+                & (np.minimum(o[:, 1], s[:, 1]) - tol <= t[:, 1])
+                & (t[:, 1] <= np.maximum(o[:, 1], s[:, 1]) + tol)
+            )
+
+        touch = (
+            ((o1 == 0) & on_seg(a, b, c))
+            | ((o2 == 0) & on_seg(a, b, e))
+            | ((o3 == 0) & on_seg(c, e, a))
+            | ((o4 == 0) & on_seg(c, e, b))
+        )
+        bad = proper | touch
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise InputError(
+                f"{source}: polygon edges {ii[k]} and {jj[k]} intersect or touch; "
+                "the outline must be one simple polygon (no self-intersection, no holes)"
+            )
+
+
+def parse_plan(text: str, *, source: str = "<string>") -> FloorPlan:
+    """Parse and validate HouseExpo JSON text. Raises InputError naming ``source``."""
+    if not isinstance(text, str):
+        raise InputError(f"{source}: a floor plan must be JSON text, got {type(text).__name__}")
+    if not text.strip():
+        raise InputError(f"{source}: the floor plan file is empty; expected HouseExpo JSON")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            f"{source}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno}); "
+            "expected a HouseExpo floor plan"
+        ) from None
+    if not isinstance(data, dict):
+        raise InputError(f"{source}: a HouseExpo plan is a JSON object, got {type(data).__name__}")
+    missing = [k for k in REQUIRED_KEYS if k not in data]
+    if missing:
+        raise InputError(
+            f"{source}: missing key(s) {', '.join(missing)}; a HouseExpo plan has "
+            f"{', '.join(REQUIRED_KEYS)}"
+        )
+
+    raw_verts = data["verts"]
+    if not isinstance(raw_verts, list) or len(raw_verts) < 3:
+        count = len(raw_verts) if isinstance(raw_verts, list) else "no"
+        raise InputError(f"{source}: verts needs at least 3 vertices, got {count}")
+    verts = np.array(
+        [_point(v, f"verts[{k}]", source) for k, v in enumerate(raw_verts)], dtype=np.float64
+    )
+
+    plan_id = data["id"]
+    if not isinstance(plan_id, str) or not plan_id:
+        raise InputError(f"{source}: id must be a non-empty string, got {plan_id!r}")
+
+    rooms_raw = data["room_category"]
+    if not isinstance(rooms_raw, dict):
+        raise InputError(f"{source}: room_category must be an object name -> list of boxes")
+    rooms: dict[str, list[list[float]]] = {}
+    for name, boxes in rooms_raw.items():
+        if not isinstance(boxes, list):
+            raise InputError(f"{source}: room_category[{name!r}] must be a list of boxes")
+        out: list[list[float]] = []
+        for k, box in enumerate(boxes):
+            what = f"room_category[{name!r}][{k}]"
+            if not isinstance(box, list) or len(box) != 4:
+                raise InputError(f"{source}: {what} must be [x1, y1, x2, y2], got {box!r}")
+            out.append([_number(c, what, source) for c in box])
+        rooms[str(name)] = out
+
+    room_num = data["room_num"]
+    if isinstance(room_num, bool) or not isinstance(room_num, int) or room_num < 0:
+        raise InputError(f"{source}: room_num must be a non-negative integer, got {room_num!r}")
+
+    bbox = data["bbox"]
+    if not isinstance(bbox, dict) or "min" not in bbox or "max" not in bbox:
+        raise InputError(f"{source}: bbox must be an object with min and max, got {bbox!r}")
+    bmin = _point(bbox["min"], "bbox.min", source)
+    bmax = _point(bbox["max"], "bbox.max", source)
+    if not (bmin[0] < bmax[0] and bmin[1] < bmax[1]):
+        raise InputError(f"{source}: bbox.min {list(bmin)} must be below bbox.max {list(bmax)}")
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    if np.any(lo < np.array(bmin) - _BBOX_TOL_M) or np.any(hi > np.array(bmax) + _BBOX_TOL_M):
+        raise InputError(
+            f"{source}: verts span {lo.tolist()}..{hi.tolist()}, outside bbox "
+            f"{list(bmin)}..{list(bmax)}; fix the bbox"
+        )
+
+    area = _signed_area(verts)
+    if abs(area) < 1e-9 * max(1.0, float(np.ptp(verts[:, 0]) * np.ptp(verts[:, 1]))):
+        raise InputError(f"{source}: the polygon has zero area; it encloses no free space")
+    _check_simple(verts, source)
+    verts.setflags(write=False)
+    return FloorPlan(
+        plan_id=plan_id,
+        verts=verts,
+        room_category=rooms,
+        room_num=room_num,
+        bbox_min=bmin,
+        bbox_max=bmax,
+        source_text=text,
+    )
+
+
+def load_plan(path: str | Path) -> FloorPlan:
+    """Read and validate a HouseExpo JSON file. A missing or unreadable file is an InputError."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"floor plan {p} not found; pass the path of a HouseExpo JSON file")
+    if not p.is_file():
+        raise InputError(f"floor plan {p} is not a file; pass the path of a HouseExpo JSON file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not UTF-8 text; expected a HouseExpo JSON file") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read the floor plan ({exc.strerror})") from None
+    return parse_plan(text, source=str(p))
+
+
+def plan_to_json(plan_dict: Mapping[str, Any]) -> str:
+    """HouseExpo-format text of a plan dict (keys in HouseExpo order, one line).
+
+    The text is validated with :func:`parse_plan`, so what this returns always loads.
+    """
+    missing = [k for k in REQUIRED_KEYS if k not in plan_dict]
+    if missing:
+        raise InputError(f"plan dict lacks key(s) {', '.join(missing)}")
+    ordered = {k: plan_dict[k] for k in REQUIRED_KEYS}
+    ordered.update({k: v for k, v in plan_dict.items() if k not in ordered})
+    text = json.dumps(ordered)
+    parse_plan(text, source=f"plan {plan_dict.get('id')!r}")
+    return text

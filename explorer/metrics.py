@@ -1,0 +1,319 @@
+"""The seven information metrics of SPEC section 5: beam-level functions and viewpoint scoring.
+
+Pure functions of arrays. :class:`MapLayers` holds everything the metrics read (built once per
+decision step), :class:`BeamModel` the camera and FSMI constants, and :func:`evaluate_positions`
+scores every (position, yaw) viewpoint of a step in one compiled pass.
+
+Speed: beam k of yaw ``2*pi*j/n_yaws`` points at ``yaw - fov/2 + (k + 0.5) fov/n`` (see
+:func:`explorer.raycast.beam_angles`). When the full circle holds a whole number N of beam
+spacings and the yaw step is a whole number of them (the default camera: N = 360 rays at
+(m + 0.5) degrees, 45 per yaw), every yaw's beams are a window of one set of N rays: each ray
+is traced once per position and each yaw's value is a circular window sum of ray values.
+Otherwise each yaw's beams are cast on their own. Both paths trace with
+:func:`explorer.raycast.traverse`, the traversal that mapping uses.
+
+Beam semantics: cells are those listed by the traversal after the sensor's own cell, out to
+``max_range_cells`` or the map edge. Volumetric-style beams (I_v, PI_v, PI_var1, PI_var2) end
+at the first cell that is occupied in the map they are cast in, which still counts; FSMI beams
+(I_m, PI_m) run to full range. All probabilities entering FSMI (q and o) are clamped to
+[1e-6, 1 - 1e-6].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from explorer import metrics_kernels as K
+from explorer.errors import InputError
+from explorer.raycast import beam_angles
+
+if TYPE_CHECKING:
+    from explorer.config import MappingConfig, PlannerConfig, SensorConfig
+
+METRICS = ("I_n", "I_v", "I_m", "PI_v", "PI_var1", "PI_var2", "PI_m")
+
+_SLOT = {
+    "I_v": K.S_I_V,
+    "PI_v": K.S_PI_V,
+    "PI_var1": K.S_PI_VAR1,
+    "PI_var2": K.S_PI_VAR2,
+    "I_m": K.S_I_M,
+    "PI_m": K.S_PI_M,
+}
+_NEEDS_PRED_PROB = ("PI_v", "PI_var2", "PI_m")
+_NEEDS_PRED_VAR = ("PI_var1", "PI_var2")
+
+
+def kl_term(delta: float, r: float) -> float:
+    """f(delta, r) of SPEC section 5 (= KL(Bern(p') || Bern(p)), p = r/(1+r))."""
+    return float(K.kl_term(float(delta), float(r)))
+
+
+def uniform_fsmi_beam(
+    q: np.ndarray, o: np.ndarray, delta_occ: float, delta_free: float, H: int
+) -> float:
+    """Uniform FSMI of one beam through cells 1..n (SPEC section 5).
+
+    q: (n,) termination probabilities (o for I_m, o^p for PI_m); o: (n,) current-map
+    probabilities, both in beam order. The no-hit event P(e_{n+1}) is included.
+    """
+    q_arr = np.ascontiguousarray(q, dtype=np.float64)
+    o_arr = np.ascontiguousarray(o, dtype=np.float64)
+    if q_arr.ndim != 1 or q_arr.shape != o_arr.shape:
+        raise ValueError(f"q and o must be 1-D of equal length, got {q_arr.shape}, {o_arr.shape}")
+    if H < 0:
+        raise ValueError(f"H must be >= 0, got {H}")
+    return float(K.fsmi_beam_kernel(q_arr, o_arr, float(delta_occ), float(delta_free), int(H)))
+
+
+def _first_stop_end(stop: np.ndarray) -> int:
+    """Number of cells a beam keeps: up to and including the first stop cell."""
+    hits = np.flatnonzero(np.asarray(stop, dtype=bool))
+    return int(hits[0]) + 1 if hits.size else int(np.asarray(stop).shape[0])
+
+
+def volumetric_beam(unknown: np.ndarray, stop: np.ndarray) -> int:
+    """Unknown cells of a beam up to and including the first cell marked in ``stop``."""
+    unknown = np.asarray(unknown, dtype=bool)
+    return int(np.count_nonzero(unknown[: _first_stop_end(stop)]))
+
+
+def variance_beam(var: np.ndarray, stop: np.ndarray) -> float:
+    """Sum of ``var`` over a beam up to and including the first cell marked in ``stop``."""
+    var = np.asarray(var, dtype=np.float64)
+    return float(np.sum(var[: _first_stop_end(stop)]))
+
+
+@dataclass(frozen=True, eq=False)
+class MapLayers:
+    """Everything the metrics read, built once per decision step. All arrays (H, W)."""
+
+    prob: np.ndarray  # float64 current-map occupancy probability o (0.5 where unknown)
+    unknown: np.ndarray  # bool, never observed
+    occupied: np.ndarray  # bool, observed and p > 0.5: ends volumetric beams in the current map
+    pred_prob: np.ndarray | None = None  # float64 prediction map o^p (= prob outside areas)
+    pred_var: np.ndarray | None = None  # float64 Var(M^p), 0 outside predicted areas
+
+    def __post_init__(self) -> None:
+        shape = np.shape(self.prob)
+        for name in ("unknown", "occupied", "pred_prob", "pred_var"):
+            value = getattr(self, name)
+            if value is not None and np.shape(value) != shape:
+                raise ValueError(f"MapLayers.{name} has shape {np.shape(value)}, prob {shape}")
+        if len(shape) != 2:
+            raise ValueError(f"MapLayers.prob must be 2-D, got shape {shape}")
+
+    @staticmethod
+    def from_map(
+        log_odds: np.ndarray,
+        observed: np.ndarray,
+        pred_prob: np.ndarray | None = None,
+        pred_var: np.ndarray | None = None,
+    ) -> MapLayers:
+        """Layers of an occupancy map: log_odds (H, W) float, observed (H, W) bool."""
+        log_odds = np.asarray(log_odds, dtype=np.float64)
+        observed = np.asarray(observed, dtype=bool)
+        prob = np.where(observed, 1.0 / (1.0 + np.exp(-log_odds)), 0.5)
+        return MapLayers(
+            prob=prob,
+            unknown=~observed,
+            occupied=observed & (log_odds > 0.0),
+            pred_prob=None if pred_prob is None else np.asarray(pred_prob, dtype=np.float64),
+            pred_var=None if pred_var is None else np.asarray(pred_var, dtype=np.float64),
+        )
+
+
+@dataclass(frozen=True)
+class BeamModel:
+    """The camera as the metrics see it, and the FSMI constants (defaults: SPEC's)."""
+
+    fov_rad: float = math.pi / 2
+    """Horizontal field of view."""
+    n_beams: int = 90
+    """Beams per viewpoint."""
+    max_range_cells: float = 50.0
+    """Beam length in cells (5 m at 0.1 m)."""
+    n_yaws: int = 8
+    """Yaws 2*pi*j/n_yaws tried at each position."""
+    delta_occ: float = 0.7 / 0.3
+    """Odds factor of a hit (the mapping's)."""
+    delta_free: float = 0.4 / 0.6
+    """Odds factor of a pass-through (the mapping's)."""
+    half_window: int = 1
+    """H of the uniform FSMI window."""
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.fov_rad <= 2.0 * math.pi):
+            raise InputError(f"BeamModel.fov_rad must lie in (0, 2*pi], got {self.fov_rad!r}")
+        for name in ("n_beams", "n_yaws"):
+            if int(getattr(self, name)) < 1:
+                raise InputError(f"BeamModel.{name} must be >= 1, got {getattr(self, name)!r}")
+        if not self.max_range_cells > 0:
+            raise InputError(f"BeamModel.max_range_cells must be > 0, got {self.max_range_cells}")
+        if self.half_window < 0:
+            raise InputError(f"BeamModel.half_window must be >= 0, got {self.half_window!r}")
+
+    @staticmethod
+    def from_config(
+        sensor: SensorConfig, mapping: MappingConfig, planner: PlannerConfig
+    ) -> BeamModel:
+        """The model of a run's camera, map resolution, yaws and FSMI window."""
+        return BeamModel(
+            fov_rad=sensor.fov_rad,
+            n_beams=sensor.n_beams,
+            max_range_cells=sensor.max_range_m / mapping.resolution_m,
+            n_yaws=planner.n_yaws,
+            delta_occ=mapping.delta_occ,
+            delta_free=mapping.delta_free,
+            half_window=planner.fsmi_half_window,
+        )
+
+    @property
+    def yaws_rad(self) -> np.ndarray:
+        """(n_yaws,) float64, yaw j = 2*pi*j/n_yaws."""
+        return 2.0 * math.pi * np.arange(self.n_yaws) / self.n_yaws
+
+    @property
+    def reuse_rays(self) -> bool:
+        """Whether every yaw's beams are a window of one circle of rays (see module doc)."""
+        return _circle_rays(self) is not None
+
+
+def _circle_rays(model: BeamModel) -> int | None:
+    """N, the rays of the full circle, when the window reuse applies; else None."""
+    spacing = model.fov_rad / model.n_beams
+    n_circle = round(2.0 * math.pi / spacing)
+    if abs(n_circle * spacing - 2.0 * math.pi) > 1e-9 or n_circle % model.n_yaws:
+        return None
+    return int(n_circle)
+
+
+@dataclass(frozen=True, eq=False)
+class RayPlan:
+    """Directions of the rays to trace at every position, and each yaw's beams among them."""
+
+    angles_rad: np.ndarray  # (R,) float64
+    windows: np.ndarray  # (n_yaws, n_beams) int64 indices into angles_rad, beam order
+    reused: bool
+
+
+def ray_plan(model: BeamModel, *, reuse: bool = True) -> RayPlan:
+    """The rays one position needs: N circle rays (reuse) or n_yaws * n_beams beams."""
+    n_circle = _circle_rays(model) if reuse else None
+    if n_circle is None:
+        angles = np.concatenate(
+            [beam_angles(float(y), model.fov_rad, model.n_beams) for y in model.yaws_rad]
+        )
+        windows = np.arange(model.n_yaws * model.n_beams, dtype=np.int64)
+        return RayPlan(angles, windows.reshape(model.n_yaws, model.n_beams), False)
+    first = beam_angles(0.0, model.fov_rad, model.n_beams)[0]
+    angles = first + np.arange(n_circle) * (model.fov_rad / model.n_beams)
+    step = n_circle // model.n_yaws
+    starts = np.arange(model.n_yaws, dtype=np.int64)[:, None] * step
+    windows = (starts + np.arange(model.n_beams, dtype=np.int64)[None, :]) % n_circle
+    return RayPlan(angles, windows, True)
+
+
+def _check_metrics(layers: MapLayers, metrics: Sequence[str]) -> None:
+    for name in metrics:
+        if name not in METRICS:
+            raise ValueError(f"unknown metric {name!r}; choose from {', '.join(METRICS)}")
+        if name in _NEEDS_PRED_PROB and layers.pred_prob is None:
+            raise ValueError(f"metric {name} needs MapLayers.pred_prob (a prediction map)")
+        if name in _NEEDS_PRED_VAR and layers.pred_var is None:
+            raise ValueError(f"metric {name} needs MapLayers.pred_var (a variance map)")
+
+
+def _feature_table(layers: MapLayers, model: BeamModel, metrics: Sequence[str]) -> np.ndarray:
+    """(H*W, N_FEATURES) float64 per-cell inputs of the kernel (see metrics_kernels)."""
+    feat = np.zeros((layers.prob.size, K.N_FEATURES))
+    feat[:, K.F_UNKNOWN] = layers.unknown.ravel()
+    feat[:, K.F_STOP_CUR] = layers.occupied.ravel()
+    if layers.pred_prob is not None:
+        feat[:, K.F_STOP_PRED] = layers.pred_prob.ravel() > 0.5
+        feat[:, K.F_Q_PRED] = np.clip(layers.pred_prob.ravel(), K.P_CLAMP, 1.0 - K.P_CLAMP)
+    if layers.pred_var is not None:
+        feat[:, K.F_VAR] = layers.pred_var.ravel()
+    if "I_m" in metrics or "PI_m" in metrics:
+        o = np.clip(layers.prob.ravel(), K.P_CLAMP, 1.0 - K.P_CLAMP)
+        r = o / (1.0 - o)
+        feat[:, K.F_Q_CUR] = o
+        for col, delta in ((K.F_OCC, model.delta_occ), (K.F_FREE, model.delta_free)):
+            feat[:, col] = np.log((r + 1.0) / (r + 1.0 / delta)) - np.log(delta) / (r * delta + 1.0)
+    return feat
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """Viewpoint values and the work done to get them."""
+
+    values: dict[str, np.ndarray]  # metric -> (P, n_yaws) float64
+    cell_visits: int  # cells listed by traversal after the sensor's cell, over traced rays
+    rays_traced: int
+    reused: bool  # whether one circle of rays served every yaw
+
+
+def evaluate_positions_counted(
+    layers: MapLayers,
+    positions_uv: np.ndarray,
+    metrics: Sequence[str],
+    model: BeamModel,
+    *,
+    reuse: bool = True,
+) -> Evaluation:
+    """:func:`evaluate_positions` with counters; ``reuse=False`` forces per-yaw casting."""
+    _check_metrics(layers, metrics)
+    positions = np.ascontiguousarray(positions_uv, dtype=np.float64).reshape(-1, 2)
+    n_pos = positions.shape[0]
+    values: dict[str, np.ndarray] = {}
+    kernel_metrics = [m for m in metrics if m in _SLOT]
+    visits = 0
+    rays = 0
+    plan = ray_plan(model, reuse=reuse)
+    if kernel_metrics and n_pos:
+        want = np.zeros(K.N_SLOTS, dtype=np.bool_)
+        for name in kernel_metrics:
+            want[_SLOT[name]] = True
+        out = np.zeros((K.N_SLOTS, n_pos, model.n_yaws))
+        height, width = layers.prob.shape
+        visits = int(
+            K.evaluate_rays(
+                _feature_table(layers, model, kernel_metrics),
+                height,
+                width,
+                positions,
+                np.cos(plan.angles_rad),
+                np.sin(plan.angles_rad),
+                float(model.max_range_cells),
+                plan.windows,
+                want,
+                int(model.half_window),
+                out,
+            )
+        )
+        rays = n_pos * plan.angles_rad.shape[0]
+        for name in kernel_metrics:
+            values[name] = out[_SLOT[name]].copy()
+    for name in metrics:
+        if name == "I_n":
+            values[name] = np.ones((n_pos, model.n_yaws))
+        elif name not in values:
+            values[name] = np.zeros((n_pos, model.n_yaws))
+    return Evaluation(values=values, cell_visits=visits, rays_traced=rays, reused=plan.reused)
+
+
+def evaluate_positions(
+    layers: MapLayers, positions_uv: np.ndarray, metrics: Sequence[str], model: BeamModel
+) -> dict[str, np.ndarray]:
+    """Value of every viewpoint (position p, yaw j = 2*pi*j/n_yaws) under each metric.
+
+    positions_uv: (P, 2) float64 continuous cell coordinates (u = column axis, v = row axis,
+    see :mod:`explorer.grid`). Returns metric -> (P, n_yaws) float64. PI_v, PI_var2 and PI_m
+    need ``layers.pred_prob``, PI_var1 and PI_var2 ``layers.pred_var``; else ValueError.
+    """
+    return evaluate_positions_counted(layers, positions_uv, metrics, model).values
