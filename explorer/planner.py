@@ -31,19 +31,6 @@ class Decision:
     timings_s: dict[str, float]
 
 
-def beam_model(config: RunConfig) -> BeamModel:
-    """The metric-side description of the camera and the sensor model."""
-    return BeamModel(
-        fov_rad=config.sensor.fov_rad,
-        n_beams=config.sensor.n_beams,
-        max_range_cells=config.sensor.max_range_m / config.mapping.resolution_m,
-        n_yaws=config.planner.n_yaws,
-        delta_occ=config.mapping.delta_occ,
-        delta_free=config.mapping.delta_free,
-        half_window=config.planner.fsmi_half_window,
-    )
-
-
 def passable_map(
     occupied: np.ndarray,
     unknown: np.ndarray,
@@ -116,7 +103,16 @@ def decide(
         [(xy_m[:, 0] - geometry.origin_x_m) / res, (xy_m[:, 1] - geometry.origin_y_m) / res],
         axis=1,
     )
-    scores = evaluate_positions(layers, uv, list(metrics), beam_model(config)) if len(uv) else {}
+    scores = (
+        evaluate_positions(
+            layers,
+            uv,
+            list(metrics),
+            BeamModel.from_config(config.sensor, config.mapping, config.planner),
+        )
+        if len(uv)
+        else {}
+    )
     values: dict[str, np.ndarray] = {}
     yaw_index: dict[str, np.ndarray] = {}
     for name in metrics:

@@ -1,0 +1,139 @@
+"""``explog run`` and ``explog sweep`` end to end, and their answers to bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from explog.cli import app
+from explog.commands.sweep import parse_seeds, sweep_jobs
+from explog.sweep import is_done, run_sweep
+from explorer.errors import InputError
+
+runner = CliRunner()
+
+
+def _explog(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "explog", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_run_writes_log_and_recording_and_prints_summary(
+    two_rooms_path: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "r"
+    result = runner.invoke(
+        app,
+        [
+            "run",
+            "--env",
+            str(two_rooms_path),
+            "--method",
+            "I_v",
+            "--seed",
+            "0",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    for key in (
+        "status",
+        "exploration time",
+        "coverage",
+        "decision steps",
+        "path length",
+        "wall time",
+    ):
+        assert key in result.output
+    assert "finished" in result.output
+    assert (out / "run.mcap").is_file() and (out / "run.rrd").is_file()
+    assert not list(out.glob("*.partial"))
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--method", "I_q"], "unknown method"),
+        (["--max-range-m", "0"], "max_range_m"),
+        (["--resolution-m", "-0.1"], "resolution_m"),
+    ],
+)
+def test_bad_values_exit_2_with_one_line(
+    two_rooms_path: Path, tmp_path: Path, args, needle
+) -> None:
+    out = tmp_path / "r"
+    proc = _explog("run", "--env", str(two_rooms_path), "--out", str(out), "--no-progress", *args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["not json", json.dumps({"verts": [[0, 0], [1, 0]]}), json.dumps({"verts": []})],
+)
+def test_malformed_plan_exit_2(tmp_path: Path, text: str) -> None:
+    plan = tmp_path / "bad.json"
+    plan.write_text(text)
+    out = tmp_path / "r"
+    proc = _explog("run", "--env", str(plan), "--out", str(out), "--no-progress")
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_plan_without_free_space_exit_2(tmp_path: Path) -> None:
+    # A 0.3 m x 0.3 m room: free cells exist but none with room for the robot.
+    plan = tmp_path / "tiny.json"
+    plan.write_text(
+        json.dumps(
+            {
+                "verts": [[0, 0], [0.3, 0], [0.3, 0.3], [0, 0.3]],
+                "id": "tiny",
+                "room_category": {},
+                "room_num": 1,
+                "bbox": {"min": [0, 0], "max": [0.3, 0.3]},
+            }
+        )
+    )
+    proc = _explog("run", "--env", str(plan), "--out", str(tmp_path / "r"), "--no-progress")
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "r" / "run.mcap").exists()
+
+
+def test_existing_run_is_not_overwritten(two_rooms_path: Path, tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    args = ["run", "--env", str(two_rooms_path), "--out", str(out), "--no-progress", "--no-rrd"]
+    assert runner.invoke(app, args).exit_code == 0
+    before = (out / "run.mcap").read_bytes()
+    proc = _explog(*args[1:] if args[0] != "run" else args)
+    assert proc.returncode == 2 and "already" in proc.stderr
+    assert (out / "run.mcap").read_bytes() == before
+
+
+def test_sweep_skips_finished_runs(two_rooms_path: Path, tmp_path: Path) -> None:
+    jobs = sweep_jobs([two_rooms_path], ["I_n", "I_v"], [0], tmp_path, score_all=False)
+    assert len(run_sweep(jobs, workers=1)) == 2
+    assert all(is_done(j) for j in jobs)
+    assert run_sweep(jobs, workers=1) == []
+    result = runner.invoke(app, ["table", str(tmp_path)])
+    assert result.exit_code == 0 and "| two_rooms |" in result.output
+    (jobs[0].out_dir / "run.mcap").write_bytes(b"changed")
+    assert not is_done(jobs[0])
+    assert runner.invoke(app, ["table", str(tmp_path)]).exit_code == 2  # a foreign log
+
+
+def test_parse_seeds() -> None:
+    assert parse_seeds("0-2") == [0, 1, 2]
+    assert parse_seeds("1,4") == [1, 4]
+    with pytest.raises(InputError):
+        parse_seeds("a-b")
