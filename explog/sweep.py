@@ -70,7 +70,7 @@ def _run_job(job: SweepJob) -> dict[str, Any]:
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     from explog.commands.run import run_experiment
 
-    result = run_experiment(job.config, job.out_dir, rrd=job.rrd, overwrite=True)
+    result = run_experiment(job.config, job.out_dir, rrd=job.rrd, overwrite=True, background=False)
     marker = {
         "config_hash": job.key,
         "mcap_sha256": file_sha256(result.mcap_path),

@@ -33,11 +33,35 @@ def _metrics_section() -> None:
     print(format_metrics_bench(run_metrics_bench()))
 
 
+def _logging_section() -> None:
+    import dataclasses
+
+    from explorer.config import RunConfig
+    from explorer.floorplan import load_plan
+    from explorer.rollout import rollout
+    from recorder.benchmarks import format_logging_budget, logging_budget
+
+    config = RunConfig(env_path="datasets/environments/env1.json", method="I_m", seed=0)
+    plan = load_plan(config.env_path)
+    warm = dataclasses.replace(config, planner=dataclasses.replace(config.planner, time_cap_s=10))
+    for _ in rollout(warm, plan=plan):  # load the compiled kernels before timing
+        pass
+    print("env1, I_m seed 0, MCAP + .rrd")
+    for background in (False, True):
+        budget = logging_budget(lambda: rollout(config, plan=plan), background=background)
+        print(format_logging_budget(budget))
+
+
 SECTIONS: list[BenchSection] = [
     BenchSection(
         "metrics",
         "score every candidate viewpoint with I_v and I_m: compiled kernels vs numpy reference",
         _metrics_section,
+    ),
+    BenchSection(
+        "logging",
+        "what the MCAP log and the Rerun recording cost a run (env1), inline and in a child",
+        _logging_section,
     ),
 ]
 

@@ -85,16 +85,22 @@ def run_experiment(
     rrd: bool = True,
     overwrite: bool = False,
     progress: bool = False,
+    background: bool = True,
 ) -> RunResult:
-    """Explore with ``config`` and write ``out_dir/NAME.mcap`` (+ ``NAME.rrd``)."""
+    """Explore with ``config`` and write ``out_dir/NAME.mcap`` (+ ``NAME.rrd``).
+
+    ``background`` writes the logs in a child process (on another core); sweeps, whose
+    parallelism already comes from processes, write inline.
+    """
     from explog.signals import interrupts_as_exception
     from explorer.floorplan import load_plan
     from explorer.rollout import rollout
-    from recorder import RunWriter
+    from recorder import BackgroundRunWriter, RunWriter
 
     plan = load_plan(config.env_path)
     predictor = load_predictor(config)
-    writer = RunWriter(out_dir, name=name, rrd=rrd, overwrite=overwrite)
+    writer_type = BackgroundRunWriter if background else RunWriter
+    writer = writer_type(out_dir, name=name, rrd=rrd, overwrite=overwrite)
     summary: RunSummary | None = None
     logging_s = 0.0
     bar = _progress(config, progress)

@@ -1,0 +1,148 @@
+"""``explog dataset build|info``, ``explog train``, ``explog evaluate-model``: the map predictor.
+
+Each command parses its options and calls a plain function of ``explorer.prediction``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from explog.app import app, handles_input_errors
+
+DEFAULT_WEIGHTS = Path("datasets/models/unet_cpu.safetensors")
+
+dataset_app = typer.Typer(help="Build and inspect the map-prediction training data.")
+app.add_typer(dataset_app, name="dataset")
+
+
+def _one_thread() -> None:
+    # One compute thread per process unless the user set otherwise (SPEC section 9).
+    for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+@dataset_app.command("build")
+@handles_input_errors
+def dataset_build(
+    out: Annotated[Path, typer.Option(help="Dataset directory (resumable).")] = Path(
+        "cache/dataset"
+    ),
+    train_plans: Annotated[int, typer.Option(help="Plans in the training split.")] = 1766,
+    val_plans: Annotated[int, typer.Option(help="Plans in the validation split.")] = 177,
+    test_plans: Annotated[int, typer.Option(help="Plans in the test split.")] = 100,
+    samples_per_plan: Annotated[int, typer.Option(help="Crop pairs kept per plan.")] = 10,
+    first_seed: Annotated[int, typer.Option(help="Seed of the first generated plan.")] = 100_000,
+    workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
+) -> None:
+    """Explore generated plans with I_n and store one crop pair per frontier and step."""
+    from explorer.prediction.builder import build_dataset
+    from explorer.prediction.dataset import DatasetConfig, read_manifest
+
+    _one_thread()
+    config = DatasetConfig(
+        out_dir=str(out),
+        first_seed=first_seed,
+        train_plans=train_plans,
+        val_plans=val_plans,
+        test_plans=test_plans,
+        samples_per_plan=samples_per_plan,
+    )
+    manifest = build_dataset(config, workers=workers)
+    print(f"{manifest}: {json.dumps(read_manifest(out)['totals'])}")
+
+
+@dataset_app.command("info")
+@handles_input_errors
+def dataset_info(
+    out: Annotated[Path, typer.Option(help="Dataset directory.")] = Path("cache/dataset"),
+) -> None:
+    """Print the sample counts of each split."""
+    from explorer.prediction.dataset import read_manifest
+
+    manifest = read_manifest(out)
+    plans = manifest["plans"]
+    print(f"{out}: {len(plans)} plans, samples {json.dumps(manifest['totals'])}")
+
+
+@app.command("train")
+@handles_input_errors
+def train_command(
+    config: Annotated[str, typer.Option(help="Named configuration: cpu or paper.")] = "cpu",
+    data: Annotated[Path, typer.Option(help="Dataset directory.")] = Path("cache/dataset"),
+    run_dir: Annotated[
+        Path | None, typer.Option(help="Checkpoints and log (default cache/train/CONFIG).")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Final weights file.")] = None,
+    device: Annotated[str, typer.Option(help="cpu, cuda or auto.")] = "auto",
+    threads: Annotated[int, typer.Option(help="torch compute threads.")] = 1,
+    epochs: Annotated[int | None, typer.Option(help="Override the configuration's epochs.")] = None,
+    seed: Annotated[int, typer.Option(help="Training seed.")] = 0,
+    fresh: Annotated[bool, typer.Option(help="Ignore an existing checkpoint.")] = False,
+) -> None:
+    """Train the U-Net (resumes from the run directory's checkpoint)."""
+    import dataclasses
+
+    from explorer.prediction.configs import preset
+    from explorer.prediction.train import train
+
+    _one_thread()
+    exp = preset(config)
+    tc = dataclasses.replace(exp.train, seed=seed, epochs=epochs or exp.train.epochs)
+    exp = dataclasses.replace(exp, train=tc)
+    run = run_dir or Path("cache/train") / config
+    weights = out or Path(f"cache/train/{config}/unet_{config}.safetensors")
+    result = train(
+        exp,
+        data_dir=data,
+        run_dir=run,
+        weights_out=weights,
+        device=device,
+        threads=threads,
+        resume=not fresh,
+        log=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    if result is None:
+        raise typer.Exit(code=1)
+    print(
+        f"{result.weights_path}: best epoch {result.best_epoch} of {result.epochs_done}, "
+        f"val loss {result.best_val_loss:.4f}, training time {result.train_time_s / 60:.1f} min"
+    )
+
+
+@app.command("evaluate-model")
+@handles_input_errors
+def evaluate_model_command(
+    weights: Annotated[Path, typer.Option(help="safetensors weights file.")] = DEFAULT_WEIGHTS,
+    data: Annotated[Path, typer.Option(help="Dataset directory.")] = Path("cache/dataset"),
+    split: Annotated[str, typer.Option(help="train, val or test.")] = "test",
+    n_samples: Annotated[int, typer.Option(help="MC-dropout passes n_s.")] = 10,
+    seed: Annotated[int, typer.Option(help="Seed of the dropout masks.")] = 0,
+    device: Annotated[str, typer.Option(help="cpu, cuda or auto.")] = "cpu",
+    threads: Annotated[int, typer.Option(help="torch compute threads.")] = 1,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Also write JSON.")] = None,
+) -> None:
+    """Print Table I (paper's row first) for a weights file on a dataset split."""
+    import dataclasses
+
+    import torch
+
+    from explorer.prediction.evaluate import evaluate_model
+
+    _one_thread()
+    torch.set_num_threads(threads)
+    table = evaluate_model(
+        weights, data, split=split, n_samples=n_samples, seed=seed, device=device
+    )
+    print(
+        f"Table I on {data} [{split}], {table.n_samples} samples, "
+        f"{table.n_unknown_cells} unknown area cells, n_s = {n_samples}, seed {seed}"
+    )
+    print(table.format())
+    if json_out is not None:
+        json_out.write_text(json.dumps(dataclasses.asdict(table), indent=1) + "\n")

@@ -1,0 +1,166 @@
+"""Logging budget for ``explog bench``: time added to a run, bytes per step of each file.
+
+Budgets (issue 3): logging adds at most 5% to a run's wall time; the MCAP log and the ``.rrd``
+recording take at most 40 KB per decision step on average (env1).
+
+The overhead is measured inside one run: the wall time spent in ``RunWriter`` (creation,
+``write``, ``close``) against the rest of the loop, the rollout computing the records. Timing
+the writer calls directly avoids comparing two separate runs whose noise is larger than the
+effect. Importing rerun (a one-off per process, paid once per worker in a sweep) is timed
+apart and not counted in the overhead.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from time import perf_counter
+
+from explorer.records import StepRecord
+from recorder.background import BackgroundRunWriter
+from recorder.writer import Record, RunWriter
+
+OVERHEAD_BUDGET = 0.05
+BYTES_PER_STEP_BUDGET = 40_000
+
+
+@dataclass(frozen=True)
+class LoggingBudget:
+    """What one logged run cost."""
+
+    steps: int
+    run_s: float  # wall time of the loop without the writer
+    logging_s: float  # wall time inside RunWriter: creation, write, close
+    mcap_s: float  # of which in the MCAP sink's scan/step writes
+    rrd_s: float  # of which in the Rerun sink's scan/step writes
+    rerun_import_s: float  # one-off import of rerun in this process (0 if already imported)
+    startup_s: float  # background writer: one-off start of the child process (imports, open)
+    background: bool  # True: writer in a child process (mcap_s/rrd_s are the child's times)
+    mcap_bytes: int
+    rrd_bytes: int
+
+    @property
+    def overhead(self) -> float:
+        """Logging time as a fraction of the run's own time."""
+        return self.logging_s / self.run_s if self.run_s > 0 else float("inf")
+
+    @property
+    def mcap_bytes_per_step(self) -> float:
+        return self.mcap_bytes / max(self.steps, 1)
+
+    @property
+    def rrd_bytes_per_step(self) -> float:
+        return self.rrd_bytes / max(self.steps, 1)
+
+    @property
+    def within_budget(self) -> bool:
+        return (
+            self.overhead <= OVERHEAD_BUDGET
+            and self.mcap_bytes_per_step <= BYTES_PER_STEP_BUDGET
+            and self.rrd_bytes_per_step <= BYTES_PER_STEP_BUDGET
+        )
+
+
+def logging_budget(
+    make_records: Callable[[], Iterable[Record]],
+    *,
+    rrd: bool = True,
+    out_dir: Path | None = None,
+    background: bool = False,
+) -> LoggingBudget:
+    """Run ``make_records()`` once through a RunWriter and measure the logging cost.
+
+    ``make_records`` returns the records of one run (e.g. ``lambda: rollout(config)``); they
+    are computed lazily inside the loop, so the loop's remaining time is the run itself. Files
+    go to a temporary directory (deleted after) unless ``out_dir`` is given. ``background``
+    measures :class:`~recorder.background.BackgroundRunWriter`: then the cost to the run is
+    starting the child, pickling records onto its pipe and waiting for it at close.
+    """
+    rerun_import_s = 0.0
+    if rrd and not background and "rerun" not in sys.modules:
+        t0 = perf_counter()
+        import rerun  # noqa: F401
+
+        rerun_import_s = perf_counter() - t0
+    with tempfile.TemporaryDirectory(prefix="explog-bench-") as tmp:
+        folder = Path(out_dir) if out_dir is not None else Path(tmp)
+        t_start = perf_counter()
+        writer: RunWriter | BackgroundRunWriter
+        if background:
+            writer = BackgroundRunWriter(folder, name="bench", rrd=rrd, overwrite=True)
+            writer.wait_ready()  # the child's start-up is a one-off, like the rerun import
+            startup_s = perf_counter() - t_start
+            t_start = perf_counter()
+        else:
+            writer = RunWriter(folder, name="bench", rrd=rrd, overwrite=True)
+            startup_s = 0.0
+        logging_s = perf_counter() - t_start
+        steps = 0
+        try:
+            for record in make_records():
+                t0 = perf_counter()
+                writer.write(record)
+                logging_s += perf_counter() - t0
+                steps += isinstance(record, StepRecord)
+        finally:
+            t0 = perf_counter()
+            writer.close()
+            logging_s += perf_counter() - t0
+        total_s = perf_counter() - t_start
+        rrd_bytes = writer.rrd_path.stat().st_size if writer.rrd_path is not None else 0
+        return LoggingBudget(
+            steps=steps,
+            run_s=total_s - logging_s,
+            logging_s=logging_s,
+            mcap_s=writer.mcap_s,
+            rrd_s=writer.rrd_s,
+            rerun_import_s=rerun_import_s,
+            startup_s=startup_s,
+            background=background,
+            mcap_bytes=writer.mcap_path.stat().st_size,
+            rrd_bytes=rrd_bytes,
+        )
+
+
+def format_logging_budget(b: LoggingBudget) -> str:
+    """The ``explog bench`` block."""
+
+    def verdict(ok: bool) -> str:
+        return "ok" if ok else "OVER BUDGET"
+
+    def pct(seconds: float) -> str:
+        return f"{100 * seconds / b.run_s:.1f}%" if b.run_s > 0 else "n/a"
+
+    kb = BYTES_PER_STEP_BUDGET / 1000
+    lines = [
+        f"decision steps      {b.steps}",
+        f"run (no logging)    {b.run_s:.3f} s",
+        f"writer              {'child process' if b.background else 'inline'}",
+        f"logging             {b.logging_s:.3f} s = {pct(b.logging_s)} of the run "
+        f"(budget {100 * OVERHEAD_BUDGET:.0f}%: {verdict(b.overhead <= OVERHEAD_BUDGET)})",
+    ]
+    if b.background:
+        lines += [
+            f"  child start       {b.startup_s:.3f} s (once per run, not counted)",
+            f"  child MCAP work   {b.mcap_s:.3f} s, .rrd work {b.rrd_s:.3f} s (on the other core)",
+        ]
+    else:
+        lines += [
+            f"  MCAP writes       {b.mcap_s:.3f} s = {pct(b.mcap_s)}",
+            f"  .rrd writes       {b.rrd_s:.3f} s = {pct(b.rrd_s)}",
+            f"  open, close       {b.logging_s - b.mcap_s - b.rrd_s:.3f} s",
+        ]
+    lines += [
+        f"rerun import        {b.rerun_import_s:.3f} s (once per process, not counted)",
+        f"MCAP                {b.mcap_bytes_per_step / 1000:.1f} KB/step "
+        f"(budget {kb:.0f}: {verdict(b.mcap_bytes_per_step <= BYTES_PER_STEP_BUDGET)})",
+    ]
+    if b.rrd_bytes:
+        lines.append(
+            f".rrd                {b.rrd_bytes_per_step / 1000:.1f} KB/step "
+            f"(budget {kb:.0f}: {verdict(b.rrd_bytes_per_step <= BYTES_PER_STEP_BUDGET)})"
+        )
+    return "\n".join(lines)

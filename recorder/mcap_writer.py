@@ -1,0 +1,172 @@
+"""The MCAP sink: one file, zstd chunks, message indexes, a summary, crash-safe at step boundaries.
+
+Layout: header (fixed library string), the ``explog`` metadata record, then chunks. Every
+channel is registered when the run starts, in the fixed order of :data:`recorder.topics.SCHEMAS`,
+so channel ids never depend on the data. A chunk is closed, written and flushed to the OS
+after every ``flush_every_steps`` decision steps (default 1): a step's messages are never split
+over two chunks, and a killed process loses at most the scans and steps since the last flush.
+The chunk size limit is set far above any step, so that only these flushes cut chunks.
+Cost of the default: one zstd frame per step (a few hundred KB of map, compressed alone) and one
+``write``/``flush`` system call per step, microseconds to a millisecond; ``fsync`` only at close.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import IO, Any
+
+from foxglove_schemas_protobuf.Grid_pb2 import Grid
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, IndexType, Writer
+from mcap_protobuf.schema import build_file_descriptor_set
+
+from explorer.records import Pose2D, RunStart, RunSummary, ScanRecord, StepRecord
+from recorder import codec, display, schema, topics, wire
+from recorder.provenance import run_metadata
+
+_FOXGLOVE = {
+    "foxglove.Grid": Grid,
+    "foxglove.PoseInFrame": PoseInFrame,
+    "foxglove.PosesInFrame": PosesInFrame,
+    "foxglove.SceneUpdate": SceneUpdate,
+}
+_NO_SIZE_CUT = 1 << 40  # chunks end only at explicit flushes
+
+
+def _schema_data(full_name: str) -> bytes:
+    if full_name.startswith(schema.PACKAGE + "."):
+        return schema.file_descriptor_set_bytes()
+    return bytes(build_file_descriptor_set(_FOXGLOVE[full_name]).SerializeToString())
+
+
+class McapSink:
+    """Writes records to an open MCAP file at ``path`` (the caller names and renames it)."""
+
+    def __init__(self, path: Path, *, flush_every_steps: int = 1) -> None:
+        if flush_every_steps < 1:
+            raise ValueError(f"flush_every_steps must be >= 1, got {flush_every_steps}")
+        self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 (closed in close())
+        self._writer = Writer(
+            self._file,
+            chunk_size=_NO_SIZE_CUT,
+            compression=CompressionType.ZSTD,
+            index_types=IndexType.ALL,
+            use_chunking=True,
+            use_statistics=True,
+            use_summary_offsets=True,
+            enable_crcs=True,
+        )
+        self._writer.start(profile=topics.PROFILE, library=topics.LIBRARY)
+        self._flush_every = flush_every_steps
+        self._steps_since_flush = 0
+        self._channels: dict[str, int] = {}
+        self._method = ""
+        self._n_yaws = 8
+        self._start: RunStart | None = None
+        self._last_ns = 0
+        self._scans: list[ScanRecord] = []
+        self._closed = False
+
+    def _register_channels(self) -> None:
+        schema_ids: dict[str, int] = {}
+        for topic, full_name in topics.SCHEMAS.items():
+            if full_name not in schema_ids:
+                schema_ids[full_name] = self._writer.register_schema(
+                    name=full_name, encoding=SchemaEncoding.Protobuf, data=_schema_data(full_name)
+                )
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic,
+                message_encoding=MessageEncoding.Protobuf,
+                schema_id=schema_ids[full_name],
+            )
+
+    def _put(self, topic: str, message: Any, ns: int, sequence: int) -> None:
+        data = (
+            message if isinstance(message, bytes) else message.SerializeToString(deterministic=True)
+        )
+        self._last_ns = max(self._last_ns, ns)
+        self._writer.add_message(
+            channel_id=self._channels[topic],
+            log_time=ns,
+            publish_time=ns,
+            data=data,
+            sequence=sequence & 0xFFFFFFFF,
+        )
+
+    def _pose(self, ns: int, step: int, pose: Pose2D) -> None:
+        x, y, yaw = float(pose.x_m), float(pose.y_m), float(pose.yaw_rad)
+        self._put(topics.POSE, wire.pose_in_frame_bytes(ns, topics.FRAME_ID, x, y, yaw), ns, step)
+
+    def start(self, start: RunStart) -> None:
+        self._start = start
+        self._method = str(start.config.get("method", ""))
+        self._n_yaws = int(dict(start.config.get("planner", {})).get("n_yaws", 8))
+        self._writer.add_metadata(topics.METADATA_NAME, run_metadata(start))
+        self._register_channels()
+        self._file.flush()  # the metadata survives a kill before the first step
+
+    def scan(self, scan: ScanRecord) -> None:
+        # Scans wait for the next step (or the end) and are then written in one tight loop:
+        # they would land in the same chunk anyway, and a batch runs with warm caches, about
+        # twice as fast as one scan at a time between simulation ticks.
+        self._scans.append(scan)
+
+    def _write_scans(self) -> None:
+        for scan in self._scans:
+            ns = codec.time_ns(scan.sim_time_s)
+            p, k = scan.pose, int(scan.step)
+            x, y, yaw = float(p.x_m), float(p.y_m), float(p.yaw_rad)
+            data = wire.scan_bytes(k, float(scan.sim_time_s), x, y, yaw, float(scan.coverage))
+            self._put(topics.SCAN, data, ns, k)
+            self._put(topics.POSE, wire.pose_in_frame_bytes(ns, topics.FRAME_ID, x, y, yaw), ns, k)
+        self._scans.clear()
+
+    def step(self, step: StepRecord) -> None:
+        assert self._start is not None
+        self._write_scans()
+        ns = codec.time_ns(step.sim_time_s)
+        k = int(step.step)
+        geometry = self._start.geometry
+        self._put(topics.TIMING, codec.encode_timing(k, step.timings_s), ns, k)
+        self._put(topics.MAP, codec.encode_grid(step, geometry, ns), ns, k)
+        self._pose(ns, k, step.pose)
+        self._put(topics.PATH, display.path_message(step.path_xy_m, ns), ns, k)
+        self._put(topics.FRONTIERS, display.frontiers_message(step, geometry, ns), ns, k)
+        viewpoints = display.viewpoints_message(step, self._method, self._n_yaws, ns)
+        self._put(topics.VIEWPOINTS, viewpoints, ns, k)
+        if step.prediction is not None:
+            self._put(topics.PREDICTION, codec.encode_prediction(k, step.prediction), ns, k)
+        self._put(topics.STEP, codec.encode_step(step), ns, k)
+        self._steps_since_flush += 1
+        if self._steps_since_flush >= self._flush_every:
+            self.flush()
+
+    def summary(self, summary: RunSummary) -> None:
+        self._write_scans()
+        ns = max(self._last_ns, codec.time_ns(summary.exploration_time_s))
+        self._put(topics.STATUS, codec.encode_status(summary), ns, 0)
+        wall = {"wall_time_s": float(summary.wall_time_s)}
+        self._put(topics.TIMING, codec.encode_timing(-1, wall), ns, 0)
+        self.flush()
+
+    def flush(self) -> None:
+        """End the chunk in progress and hand everything to the OS (no fsync)."""
+        self._writer.flush()
+        self._steps_since_flush = 0
+
+    def close(self) -> None:
+        """Write the summary section and footer, fsync, close. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._write_scans()
+            self._writer.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        finally:
+            self._file.close()

@@ -1,0 +1,100 @@
+"""What a log records about the machine and software that wrote it (metadata, not messages)."""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import platform
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+from explorer.records import RunStart
+
+PACKAGES = (
+    "explog",
+    "numpy",
+    "numba",
+    "torch",
+    "pymunk",
+    "protobuf",
+    "mcap",
+    "mcap-protobuf-support",
+    "foxglove-schemas-protobuf",
+    "zstandard",
+    "rerun-sdk",
+)
+
+
+@functools.cache
+def package_versions() -> dict[str, str]:
+    """Installed version of each package the run depends on ("absent" if not installed)."""
+    out: dict[str, str] = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+def _git(*args: str) -> str:
+    root = Path(__file__).resolve().parents[1]
+    try:
+        done = subprocess.run(
+            ["git", "-C", str(root), *args],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return done.stdout if done.returncode == 0 else ""
+
+
+@functools.cache
+def git_commit() -> str:
+    """Commit of the source tree, with "-dirty" if tracked files changed; "" if unknown."""
+    # One git call (a few ms): porcelain v2 gives the commit and the changed tracked files.
+    lines = _git("status", "--porcelain=v2", "--branch", "--untracked-files=no").splitlines()
+    commit = next((ln.split()[2] for ln in lines if ln.startswith("# branch.oid ")), "")
+    if commit == "(initial)":
+        return ""
+    dirty = any(not ln.startswith("#") for ln in lines)
+    return commit + "-dirty" if commit and dirty else commit
+
+
+@functools.cache
+def cpu_info() -> str:
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model} ({os.cpu_count()} logical CPUs)"
+
+
+def run_metadata(start: RunStart) -> dict[str, str]:
+    """The ``explog`` metadata record: everything needed to interpret and reproduce the run.
+
+    Versions, commit and CPU are looked up once per process (a sweep worker pays once)."""
+    config = dict(start.config)
+    return {
+        "record_schema_version": start.record_schema_version,
+        "config": json.dumps(config),
+        "seed": str(config.get("seed", "")),
+        "method": str(config.get("method", "")),
+        "env_path": str(config.get("env_path", "")),
+        "plan_json": start.plan_json,
+        "geometry": json.dumps(start.geometry.to_dict()),
+        "metrics": json.dumps(list(start.metrics)),
+        "package_versions": json.dumps(dict(package_versions())),
+        "git_commit": git_commit(),
+        "cpu": cpu_info(),
+        "platform": platform.platform(),
+    }

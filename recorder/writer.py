@@ -1,0 +1,228 @@
+"""``RunWriter``: one run to ``NAME.mcap`` (+ ``NAME.rrd``), never half-written under a final name.
+
+Usage (the composition root)::
+
+    writer = RunWriter(out_dir, name="run", rrd=True)
+    try:
+        for record in rollout(...):
+            writer.write(record)
+    finally:
+        writer.close()
+
+While the run is in progress the files are ``NAME.mcap.partial`` and ``NAME.rrd.partial``.
+``close()`` always writes a status record: the run's RunSummary if one was written, else an
+``interrupted`` status built from the last step and scan seen; then fsyncs and renames both
+files to their final names. A hard kill leaves the ``.partial`` files, which ``read_log``
+still reads (every step up to the last flush, ``truncated=True``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from time import perf_counter
+from types import TracebackType
+
+from explorer.errors import InputError
+from explorer.records import Pose2D, RunStart, RunSummary, ScanRecord, StepRecord
+from recorder.mcap_writer import McapSink
+
+Record = RunStart | ScanRecord | StepRecord | RunSummary
+
+PARTIAL = ".partial"
+
+
+class RunWriter:
+    """Writes the records of one run, in the order a rollout yields them.
+
+    ``out_dir`` is created if needed. It must not already hold ``NAME.mcap`` or ``NAME.rrd``
+    unless ``overwrite=True`` (then they are deleted at once). ``flush_every_steps`` sets how
+    many decision steps a hard kill may lose at most (see :mod:`recorder.mcap_writer`).
+    """
+
+    def __init__(
+        self,
+        out_dir: Path,
+        name: str = "run",
+        rrd: bool = True,
+        *,
+        overwrite: bool = False,
+        flush_every_steps: int = 1,
+    ) -> None:
+        self.mcap_path, self.rrd_path = prepare_output(out_dir, name, rrd, overwrite=overwrite)
+        self._t0 = perf_counter()
+        self.mcap_s = 0.0
+        """Wall time spent in the MCAP sink's scan/step writes (for the logging budget)."""
+        self.rrd_s = 0.0
+        """Wall time spent in the Rerun sink's scan/step writes."""
+        self._mcap = McapSink(_partial(self.mcap_path), flush_every_steps=flush_every_steps)
+        self._rrd = None
+        if self.rrd_path is not None:
+            try:
+                from recorder.rrd_writer import RrdSink  # rerun is heavy: import only when used
+
+                self._rrd = RrdSink(_partial(self.rrd_path), recording_name=name)
+            except BaseException:
+                self._mcap.close()
+                _partial(self.mcap_path).unlink(missing_ok=True)
+                raise
+        self._started = False
+        self._summary: RunSummary | None = None
+        self._closed = False
+        self._last_step = -1
+        self._steps = 0
+        self._sim_time_s = 0.0
+        self._coverage = 0.0
+        self._path_length_m = 0.0
+        self._last_xy: tuple[float, float] | None = None
+
+    def write(self, record: Record) -> None:
+        """Write one record. RunStart must come first and RunSummary last."""
+        if self._closed or self._summary is not None:
+            raise ValueError("RunWriter is closed" if self._closed else "record after RunSummary")
+        if isinstance(record, ScanRecord):  # the most frequent record first
+            self._require_start(record)
+            self._seen(record.sim_time_s, record.coverage, record.pose)
+            t0 = perf_counter()
+            self._mcap.scan(record)
+            t1 = perf_counter()
+            self.mcap_s += t1 - t0
+            if self._rrd is not None:
+                self._rrd.scan(record)
+                self.rrd_s += perf_counter() - t1
+        elif isinstance(record, StepRecord):
+            self._require_start(record)
+            if record.step <= self._last_step:
+                raise ValueError(f"step {record.step} follows step {self._last_step}")
+            self._last_step = record.step
+            self._steps += 1
+            self._seen(record.sim_time_s, record.coverage, record.pose)
+            t0 = perf_counter()
+            self._mcap.step(record)
+            t1 = perf_counter()
+            self.mcap_s += t1 - t0
+            if self._rrd is not None:
+                self._rrd.step(record)
+                self.rrd_s += perf_counter() - t1
+        elif isinstance(record, RunStart):
+            if self._started:
+                raise ValueError("RunStart written twice")
+            self._started = True
+            self._mcap.start(record)
+            if self._rrd is not None:
+                self._rrd.start(record)
+        elif isinstance(record, RunSummary):
+            self._require_start(record)
+            self._summary = record
+            self._mcap.summary(record)
+            if self._rrd is not None:
+                self._rrd.summary(record)
+        else:
+            raise TypeError(f"cannot write a {type(record).__name__}")
+
+    def _require_start(self, record: Record) -> None:
+        if not self._started:
+            raise ValueError(f"the first record must be RunStart, got {type(record).__name__}")
+
+    def _seen(self, sim_time_s: float, coverage: float, pose: Pose2D) -> None:
+        """Track what an ``interrupted`` status needs (the rollout's own summary never came)."""
+        if sim_time_s > self._sim_time_s:
+            self._sim_time_s = sim_time_s
+        self._coverage = coverage
+        last = self._last_xy
+        if last is not None:
+            self._path_length_m += math.hypot(pose.x_m - last[0], pose.y_m - last[1])
+        self._last_xy = (pose.x_m, pose.y_m)
+
+    @property
+    def finished(self) -> bool:
+        """True once a RunSummary was written."""
+        return self._summary is not None
+
+    def close(self) -> None:
+        """Write an ``interrupted`` status if no RunSummary came, fsync, close and rename.
+
+        Each file is renamed to its final name once its status record is written and it is
+        closed; a file whose close failed keeps its ``.partial`` name (the first error is
+        raised after both files were tried). If not even a RunStart was written there is no
+        log worth keeping: the partial files are removed. Idempotent.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        errors: list[BaseException] = []
+
+        def attempt(action: Callable[[], None]) -> bool:
+            try:
+                action()
+            except BaseException as exc:  # re-raised below, once the other file was tried
+                errors.append(exc)
+                return False
+            return True
+
+        mcap_ok = rrd_ok = self._summary is not None
+        if self._started and self._summary is None:
+            interrupted = RunSummary(
+                status="interrupted",
+                exploration_time_s=float(self._sim_time_s),
+                coverage=float(self._coverage),
+                decision_steps=self._steps,
+                path_length_m=self._path_length_m,  # from the poses seen, scan to scan
+                wall_time_s=perf_counter() - self._t0,
+            )
+            self._summary = interrupted
+            mcap_ok = attempt(lambda: self._mcap.summary(interrupted))
+            rrd = self._rrd
+            rrd_ok = rrd is None or attempt(lambda: rrd.summary(interrupted))
+        mcap_ok = attempt(self._mcap.close) and mcap_ok
+        if self._rrd is not None:
+            rrd_ok = attempt(self._rrd.close) and rrd_ok
+        for final, ok in ((self.mcap_path, mcap_ok), (self.rrd_path, rrd_ok)):
+            if final is None:
+                continue
+            partial = _partial(final)
+            if not self._started:
+                partial.unlink(missing_ok=True)
+            elif ok:
+                partial.replace(final)
+        if errors:
+            raise errors[0]
+
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def prepare_output(
+    out_dir: Path, name: str, rrd: bool, *, overwrite: bool
+) -> tuple[Path, Path | None]:
+    """Check and make the output folder; returns (NAME.mcap, NAME.rrd or None).
+
+    A folder that already holds ``NAME.mcap`` or ``NAME.rrd`` holds a run: InputError unless
+    ``overwrite``, which removes both (so no stale ``.rrd`` remains beside a new log).
+    """
+    out_dir = Path(out_dir)
+    if not name or "/" in name or name.startswith("."):
+        raise InputError(f"run name {name!r} must be a plain file name")
+    mcap_path = out_dir / f"{name}.mcap"
+    existing = [p for p in (mcap_path, out_dir / f"{name}.rrd") if p.exists()]
+    if existing and not overwrite:
+        raise InputError(
+            f"{existing[0]} already exists; choose another output directory or pass --overwrite"
+        )
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for p in existing:
+        p.unlink()
+    return mcap_path, (out_dir / f"{name}.rrd" if rrd else None)
+
+
+def _partial(path: Path) -> Path:
+    return path.with_name(path.name + PARTIAL)

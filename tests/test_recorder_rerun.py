@@ -1,0 +1,93 @@
+"""The Rerun side: files the rerun CLI accepts, replay from MCAP, map colours, commands."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from explog.app import app
+from explog.commands import logs
+from explorer.errors import InputError
+from explorer.records import PredictionSet
+from recorder import RunWriter, read_log, replay_to_rrd
+from recorder.rrd_writer import occupancy_u8, prediction_layers
+from tests.recorder_fixtures import make_run
+
+RERUN = str(Path(sys.executable).parent / "rerun")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("rerun") / "run"
+    with RunWriter(out, name="run", rrd=True) as writer:
+        for record in make_run(6, n_steps=4, scans_per_step=6):
+            writer.write(record)
+    return out
+
+
+def _rerun(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([RERUN, *args], capture_output=True, text=True, timeout=120)
+
+
+def test_rerun_cli_accepts_both_files(run_dir: Path) -> None:
+    assert not list(run_dir.glob("*.partial"))
+    check = _rerun("mcap", "check", str(run_dir / "run.mcap"))
+    assert check.returncode == 0, check.stdout + check.stderr
+    verify = _rerun("rrd", "verify", str(run_dir / "run.rrd"))
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+
+
+def test_replay_rebuilds_a_recording_from_the_mcap_alone(run_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "again.rrd"
+    log = replay_to_rrd(run_dir / "run.mcap", out)
+    assert len(log.steps) == 4 and out.is_file() and out.stat().st_size > 10_000
+    assert _rerun("rrd", "verify", str(out)).returncode == 0
+    with pytest.raises(InputError, match="already exists"):
+        replay_to_rrd(run_dir / "run.mcap", out)
+    with pytest.raises(InputError, match=r"\.rrd"):
+        replay_to_rrd(run_dir / "run.mcap", tmp_path / "again.mcap")
+
+
+def test_occupancy_uses_the_rviz_map_convention() -> None:
+    log_odds = np.array([[0.0, math.log(0.97 / 0.03), math.log(0.12 / 0.88), 5.0]], np.float32)
+    observed = np.array([[True, True, True, False]])
+    assert occupancy_u8(log_odds, observed).tolist() == [[50, 97, 12, 255]]
+
+
+def test_prediction_layers_average_overlaps_and_clip_to_the_map() -> None:
+    mean = np.stack([np.full((4, 4), 0.2), np.full((4, 4), 0.6)]).astype(np.float32)
+    var = np.stack([np.full((4, 4), 0.01), np.full((4, 4), 0.03)]).astype(np.float32)
+    offsets = np.array([[0, 0], [2, -2]], np.int32)  # the second patch hangs off the left edge
+    m, v, covered = prediction_layers(PredictionSet(offsets, mean, var), (6, 6))
+    assert covered.sum() == 16 + 8 - 4  # overlap counted once
+    assert math.isclose(m[1, 1], 0.2, rel_tol=1e-6) and math.isclose(m[3, 1], 0.4, rel_tol=1e-6)
+    assert math.isclose(m[5, 0], 0.6, rel_tol=1e-6) and math.isclose(v[3, 0], 0.02, rel_tol=1e-6)
+    assert not covered[5, 3] and m[5, 3] == 0
+
+
+def test_info_describes_the_log(run_dir: Path) -> None:
+    result = CliRunner().invoke(app, ["info", str(run_dir / "run.mcap")])
+    assert result.exit_code == 0, result.output
+    for text in ("finished", "I_m", "decision steps    4", "/explog/step", "/map", "channels"):
+        assert text in result.output
+    log = read_log(run_dir / "run.mcap")
+    assert f"scans             {len(log.scans)}" in result.output
+
+
+def test_view_builds_the_viewer_command(run_dir: Path) -> None:
+    rrd = run_dir / "run.rrd"
+    command = logs.view_log(rrd, dry_run=True)
+    assert Path(command[0]).name.startswith("rerun") or command[-2:] == ["-m", "rerun_cli"]
+    assert command[-1] == str(rrd)
+    replayed = Path(logs.view_log(run_dir / "run.mcap", dry_run=True)[-1])
+    try:
+        assert replayed.suffix == ".rrd" and replayed.is_file()
+    finally:
+        shutil.rmtree(replayed.parent)
