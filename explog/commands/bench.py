@@ -52,6 +52,15 @@ def _logging_section() -> None:
         print(format_logging_budget(budget))
 
 
+def _step_section() -> None:
+    from explog.step_bench import step_breakdown
+    from explorer.config import RunConfig
+
+    config = RunConfig(env_path="datasets/environments/env1.json", method="PI_m", seed=0)
+    print(f"env1, PI_m seed 0, shipped model {config.prediction.weights_path}, one thread")
+    print(step_breakdown(config).format())
+
+
 SECTIONS: list[BenchSection] = [
     BenchSection(
         "metrics",
@@ -62,6 +71,11 @@ SECTIONS: list[BenchSection] = [
         "logging",
         "what the MCAP log and the Rerun recording cost a run (env1), inline and in a child",
         _logging_section,
+    ),
+    BenchSection(
+        "step",
+        "median wall time of one PI_m decision step on env1: network, metrics, planning, logging",
+        _step_section,
     ),
 ]
 
