@@ -1,0 +1,66 @@
+"""The PI_* methods end to end at tiny size: a small untrained network stands in for the
+shipped one (only the pipeline is under test here, not the prediction quality)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from explog.commands.run import build_config, run_experiment
+from explorer.config import PREDICTION_METHODS
+from explorer.prediction.infer import Predictor
+from explorer.prediction.model import ModelConfig, UNet
+from explorer.prediction.weights import save_weights
+from explorer.records import StepRecord
+from explorer.rollout import rollout
+from recorder import read_log
+
+TINY = ModelConfig(input_size=96, encoder_widths=(4, 4, 8, 8), decoder_widths=(8, 8, 4, 4, 4))
+
+
+@pytest.fixture(scope="module")
+def tiny_weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    torch.manual_seed(0)  # test-only initialisation of the stand-in network
+    path = tmp_path_factory.mktemp("w") / "tiny.safetensors"
+    save_weights(path, UNet(TINY))
+    return path
+
+
+@pytest.mark.parametrize("method", PREDICTION_METHODS)
+def test_prediction_methods_explore_to_the_end(
+    two_rooms_path: Path, tiny_weights: Path, method: str
+) -> None:
+    config = build_config(two_rooms_path, method, 0, weights=tiny_weights)
+    predictor = Predictor.load(tiny_weights)
+    recs = list(rollout(config, predictor=predictor))
+    summary = recs[-1]
+    assert summary.status == "finished" and summary.coverage >= 0.95
+    steps = [r for r in recs if isinstance(r, StepRecord)]
+    for s in steps[:-1]:
+        assert s.prediction is not None
+        assert s.prediction.mean.shape == (s.frontiers.count, 80, 80)
+        assert (s.prediction.variance >= 0).all()
+        assert set(s.viewpoints.values) == {method}
+
+
+def test_score_all_logs_seven_metrics_and_predictions(
+    two_rooms_path: Path, tiny_weights: Path, tmp_path: Path
+) -> None:
+    config = build_config(two_rooms_path, "PI_m", 2, score_all=True, weights=tiny_weights)
+    a = run_experiment(config, tmp_path / "a", rrd=True)
+    b = run_experiment(config, tmp_path / "b", rrd=False, background=False)
+    assert a.summary.status == "finished"
+    la, lb = read_log(a.mcap_path), read_log(b.mcap_path)
+    assert la.channels["/explog/prediction"].message_count == len(la.steps)
+    for sa, sb in zip(la.steps, lb.steps, strict=True):
+        assert len(sa.viewpoints.values) == 7
+        if sa.prediction is not None:
+            assert sb.prediction is not None
+            assert np.array_equal(sa.prediction.mean, sb.prediction.mean)  # seeded dropout
+            assert np.array_equal(sa.prediction.variance, sb.prediction.variance)
+        # The goal follows the run's own method.
+        if sa.goal is not None:
+            assert sa.goal.information == sa.viewpoints.values["PI_m"][sa.goal.viewpoint_index]
