@@ -1,10 +1,10 @@
-"""SIGINT and SIGTERM as an exception on the main thread, so ``finally`` blocks close the logs.
+"""SIGINT and SIGTERM end a run cleanly, so its logs are always closed.
 
-By default SIGTERM kills the process without running ``finally``; inside
-:func:`interrupts_as_exception` both signals raise :class:`Interrupted` (a KeyboardInterrupt)
-at the point the main thread is executing. Only the first signal raises: later ones are
-ignored while the block (and the cleanup inside it) runs, so a second Ctrl-C cannot cut a
-log's close in half. The previous handlers come back when the block exits.
+Inside :func:`stop_on_signals` the first signal sets a flag that the rollout polls at every
+0.1 s tick (the run then ends with status ``interrupted`` and its writers close normally); a
+second signal raises :class:`Interrupted` (a KeyboardInterrupt) on the main thread, whose
+``finally`` blocks still close the writers. The previous handlers come back when the block
+exits.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from types import FrameType
 
 
 class Interrupted(KeyboardInterrupt):
-    """Raised by the first SIGINT/SIGTERM inside :func:`interrupts_as_exception`."""
+    """Raised by a second SIGINT/SIGTERM inside :func:`stop_on_signals`."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
@@ -27,27 +27,41 @@ class Interrupted(KeyboardInterrupt):
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-@contextmanager
-def interrupts_as_exception() -> Iterator[None]:
-    """Turn SIGINT/SIGTERM into :class:`Interrupted` for the duration of the block.
+class StopRequest:
+    """Callable flag: True once SIGINT/SIGTERM arrived inside :func:`stop_on_signals`."""
 
-    Off the main thread (where Python cannot install handlers) this does nothing.
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.hard_stop = True
+        """While True, a second signal raises :class:`Interrupted`; cleanup sets it False."""
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[StopRequest]:
+    """The first SIGINT/SIGTERM sets the flag; the run stops at its next tick, cleanly.
+
+    Raising from a signal handler can land inside a C extension (numba loading a compiled
+    function, the mcap library writing a record) and leave it half done; a flag that the
+    rollout polls at every 0.1 s tick ends the run where nothing is in flight. A second
+    signal raises :class:`Interrupted`, for a run stuck where the flag is not polled.
     """
+    stop = StopRequest()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield stop
         return
-    fired = False
 
     def handler(signum: int, frame: FrameType | None) -> None:
-        nonlocal fired
-        if fired:
-            return
-        fired = True
-        raise Interrupted(signum)
+        if stop.signum is None:
+            stop.signum = signum
+        elif stop.hard_stop:
+            raise Interrupted(signum)
 
     previous = {s: signal.signal(s, handler) for s in SIGNALS}
     try:
-        yield
+        yield stop
     finally:
         for s, old in previous.items():
             signal.signal(s, old)

@@ -85,6 +85,8 @@ def rollout(
     )
     spin = 2 * math.pi / turn_ticks
     for _ in range(turn_ticks):
+        if should_stop is not None and should_stop():
+            break
         env.tick(None, spin_rad=spin)
         yield _scan_record(env, step)
     while True:

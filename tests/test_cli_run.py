@@ -137,3 +137,42 @@ def test_parse_seeds() -> None:
     assert parse_seeds("1,4") == [1, 4]
     with pytest.raises(InputError):
         parse_seeds("a-b")
+
+
+def test_sigint_during_a_real_run_leaves_an_interrupted_log(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    env = Path(__file__).parents[1] / "datasets" / "environments" / "env3.json"
+    out = tmp_path / "r"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "explog",
+            "run",
+            "--env",
+            str(env),
+            "--method",
+            "I_v",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 60
+    while not (out / "run.mcap.partial").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # some steps into the run
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[:3000]
+    from recorder import read_log
+
+    log = read_log(out / "run.mcap")
+    assert log.status == "interrupted" and not log.truncated
+    assert len(log.steps) >= 1 and log.summary is not None
+    assert not list(out.glob("*.partial"))

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from explog.signals import Interrupted, interrupts_as_exception
+from explog.signals import Interrupted, stop_on_signals
 from recorder import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -18,30 +18,31 @@ RERUN = str(Path(sys.executable).parent / "rerun")
 
 # A slow synthetic run: it says "ready" after two steps, then keeps writing until signalled.
 CHILD = """
-import sys, time
+import signal, sys, time
 from pathlib import Path
-from explog.signals import Interrupted, interrupts_as_exception
+from explog.signals import stop_on_signals
 from explorer.records import StepRecord
 from recorder import RunWriter
 from tests.recorder_fixtures import make_run
 
 out, rrd = Path(sys.argv[1]), sys.argv[2] == "rrd"
 records = make_run(0, n_steps=400, scans_per_step=2, prediction=False)
-try:
-    with interrupts_as_exception():
-        writer = RunWriter(out, rrd=rrd)
-        try:
-            for record in records:
-                writer.write(record)
-                if isinstance(record, StepRecord):
-                    if record.step == 1:
-                        print("ready", flush=True)
-                    time.sleep(0.02)
-        finally:
-            writer.close()
-except Interrupted as exc:
-    print(exc, flush=True)
-    sys.exit(130)
+with stop_on_signals() as stop:
+    writer = RunWriter(out, rrd=rrd)
+    try:
+        for record in records:
+            if stop():  # the rollout polls the same flag at every tick
+                break
+            writer.write(record)
+            if isinstance(record, StepRecord):
+                if record.step == 1:
+                    print("ready", flush=True)
+                time.sleep(0.02)
+    finally:
+        stop.hard_stop = False
+        writer.close()
+print(f"stopped by {signal.Signals(stop.signum).name}", flush=True)
+sys.exit(130)
 """
 
 
@@ -77,11 +78,14 @@ def test_signal_leaves_a_valid_interrupted_log(tmp_path: Path, signum: int, rrd:
         assert verify.returncode == 0, verify.stderr
 
 
-def test_only_the_first_signal_raises_and_handlers_come_back() -> None:
+def test_first_signal_sets_the_flag_second_raises_and_handlers_come_back() -> None:
     before = signal.getsignal(signal.SIGTERM)
-    with interrupts_as_exception():
-        with pytest.raises(Interrupted) as info:
-            os.kill(os.getpid(), signal.SIGTERM)  # the handler runs before the next bytecode
-        assert info.value.signum == signal.SIGTERM
-        os.kill(os.getpid(), signal.SIGTERM)  # ignored while the cleanup runs
+    with stop_on_signals() as stop:
+        assert not stop()
+        os.kill(os.getpid(), signal.SIGTERM)  # the handler runs before the next bytecode
+        assert stop() and stop.signum == signal.SIGTERM
+        with pytest.raises(Interrupted):
+            os.kill(os.getpid(), signal.SIGINT)
+        stop.hard_stop = False
+        os.kill(os.getpid(), signal.SIGINT)  # ignored while the cleanup runs
     assert signal.getsignal(signal.SIGTERM) is before

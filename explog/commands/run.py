@@ -92,21 +92,21 @@ def run_experiment(
     ``background`` writes the logs in a child process (on another core); sweeps, whose
     parallelism already comes from processes, write inline.
     """
-    from explog.signals import interrupts_as_exception
+    from explog.signals import stop_on_signals
     from explorer.floorplan import load_plan
     from explorer.rollout import rollout
     from recorder import BackgroundRunWriter, RunWriter
 
-    plan = load_plan(config.env_path)
-    predictor = load_predictor(config)
-    writer_type = BackgroundRunWriter if background else RunWriter
-    writer = writer_type(out_dir, name=name, rrd=rrd, overwrite=overwrite)
-    summary: RunSummary | None = None
-    logging_s = 0.0
-    bar = _progress(config, progress)
-    try:
-        with interrupts_as_exception():
-            for record in rollout(config, plan=plan, predictor=predictor):
+    with stop_on_signals() as stop:
+        plan = load_plan(config.env_path)
+        predictor = load_predictor(config)
+        writer_type = BackgroundRunWriter if background else RunWriter
+        writer = writer_type(out_dir, name=name, rrd=rrd, overwrite=overwrite)
+        summary: RunSummary | None = None
+        logging_s = 0.0
+        bar = _progress(config, progress)
+        try:
+            for record in rollout(config, plan=plan, predictor=predictor, should_stop=stop):
                 t0 = time.perf_counter()
                 writer.write(record)
                 logging_s += time.perf_counter() - t0
@@ -116,10 +116,11 @@ def run_experiment(
                     bar.refresh()
                 if isinstance(record, RunSummary):
                     summary = record
-    finally:
-        if bar is not None:
-            bar.close()
-        writer.close()
+        finally:
+            stop.hard_stop = False  # a further signal must not cut the close in half
+            if bar is not None:
+                bar.close()
+            writer.close()
     assert summary is not None
     return RunResult(summary, writer.mcap_path, writer.rrd_path if rrd else None, logging_s)
 
@@ -182,5 +183,15 @@ def run_command(
         weights=weights,
         device=device,
     )
-    result = run_experiment(config, out, name=name, rrd=rrd, overwrite=overwrite, progress=progress)
+    from explog.signals import Interrupted
+
+    try:
+        result = run_experiment(
+            config, out, name=name, rrd=rrd, overwrite=overwrite, progress=progress
+        )
+    except Interrupted:  # a second signal: the log was still closed, as interrupted
+        print(f"explog: interrupted; {out / (name + '.mcap')} closed", file=sys.stderr)
+        raise typer.Exit(code=130) from None
     print(format_summary(result))
+    if result.summary.status == "interrupted":  # SIGINT/SIGTERM: stopped cleanly, log closed
+        raise typer.Exit(code=130)

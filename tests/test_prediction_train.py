@@ -1,0 +1,215 @@
+"""Dataset building from a record stream, and a tiny training run that checkpoints and resumes."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from explorer.errors import InputError
+from explorer.prediction import crops
+from explorer.prediction.builder import build_dataset
+from explorer.prediction.configs import ExperimentConfig, TrainConfig
+from explorer.prediction.dataset import (
+    DatasetConfig,
+    PlanSamples,
+    load_split,
+    read_manifest,
+    samples_from_steps,
+    write_plan_file,
+)
+from explorer.prediction.train import train
+from explorer.prediction.weights import load_weights
+from explorer.records import FrontierSet, Pose2D, StepRecord, ViewpointSet
+from tests.prediction_helpers import tiny_config
+
+
+def _fake_steps(n_steps: int, shape: tuple[int, int], seed: int) -> list[StepRecord]:
+    """A tiny stand-in for the rollout's StepRecords: a growing observed disc, 2 frontiers."""
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    ii, jj = np.mgrid[0:h, 0:w]
+    out = []
+    for k in range(n_steps):
+        observed = (ii - h / 2) ** 2 + (jj - w / 2) ** 2 < (8 + 6 * k) ** 2
+        log_odds = np.where(observed, -1.0, 0.0).astype(np.float32)
+        log_odds[observed & (jj % 17 == 0)] = 2.0
+        cents = rng.uniform(0, min(h, w), (2, 2))
+        out.append(
+            StepRecord(
+                step=k,
+                sim_time_s=float(k),
+                coverage=0.0,
+                pose=Pose2D(0.0, 0.0, 0.0),
+                log_odds=log_odds,
+                observed=observed,
+                frontiers=FrontierSet(np.zeros((0, 2), np.int32), np.zeros(3, np.int64), cents),
+                viewpoints=ViewpointSet.empty(),
+                goal=None,
+                path_xy_m=np.zeros((0, 2)),
+                prediction=None,
+            )
+        )
+    return out
+
+
+def _gt(shape: tuple[int, int]) -> np.ndarray:
+    _, jj = np.mgrid[0 : shape[0], 0 : shape[1]]
+    return (jj % 17 == 0) | (jj < 3)
+
+
+def test_samples_from_steps_keeps_a_uniform_subset_with_the_right_crops() -> None:
+    steps = _fake_steps(5, (70, 90), seed=0)
+    s = samples_from_steps(
+        steps, _gt((70, 90)), max_samples=4, rng=np.random.default_rng(1), crop_size=96
+    )
+    assert s.codes.shape == (4, 96, 96) and s.target.shape == (4, 96, 96)
+    assert s.steps_seen == 5 and s.pairs_seen == 10
+    pairs = list(zip(s.step, s.frontier, strict=True))
+    assert pairs == sorted(pairs)
+    for k in range(4):
+        rec = steps[int(s.step[k])]
+        cent = rec.frontiers.centroids_ij[[int(s.frontier[k])]]
+        np.testing.assert_array_equal(
+            s.codes[k], crops.input_codes(rec.log_odds, rec.observed, cent, size=96)[0]
+        )
+        np.testing.assert_array_equal(
+            s.target[k], crops.target_crops(_gt((70, 90)), cent, size=96)[0]
+        )
+
+
+def _fake_plan(seed: int, split: str, config: DatasetConfig) -> dict:
+    from explorer.prediction.dataset import plan_file, plan_row
+
+    steps = _fake_steps(6, (70, 90), seed=seed)
+    rng = np.random.default_rng(seed)
+    s = samples_from_steps(
+        steps,
+        _gt((70, 90)),
+        max_samples=config.samples_per_plan,
+        rng=rng,
+        crop_size=config.crop_size,
+    )
+    path = plan_file(config, seed, split)
+    write_plan_file(path, s, seed=seed)
+    return plan_row(path, seed, split)
+
+
+def _dataset(tmp_path: Path) -> DatasetConfig:
+    cfg = DatasetConfig(
+        out_dir=str(tmp_path / "ds"),
+        train_plans=3,
+        val_plans=1,
+        test_plans=1,
+        samples_per_plan=6,
+        crop_size=128,
+    )
+    build_dataset(cfg, workers=1, progress=False, plan_fn=_fake_plan)
+    return cfg
+
+
+def test_build_is_resumable_and_split_by_plan(tmp_path: Path) -> None:
+    cfg = _dataset(tmp_path)
+    manifest = read_manifest(cfg.out_dir)
+    assert manifest["totals"] == {"train": 18, "val": 6, "test": 6}
+    assert [r["split"] for r in manifest["plans"]] == ["train"] * 3 + ["val", "test"]
+    calls: list[int] = []
+
+    def counting(seed: int, split: str, config: DatasetConfig) -> dict:
+        calls.append(seed)
+        return _fake_plan(seed, split, config)
+
+    (Path(cfg.out_dir) / "train" / "plan_100001.npz").unlink()
+    build_dataset(cfg, workers=1, progress=False, plan_fn=counting)
+    assert calls == [100001]  # only the missing plan is explored again
+    assert read_manifest(cfg.out_dir)["totals"] == manifest["totals"]
+    data = load_split(cfg.out_dir, "train", size=96)
+    assert data.codes.shape == (18, 96, 96) and data.target.dtype == np.uint8
+    with pytest.raises(InputError, match="no dataset manifest"):
+        load_split(tmp_path / "nowhere", "train", size=96)
+
+
+def test_plan_file_round_trip_unpacks_the_target(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    target = rng.random((2, 128, 128)) < 0.3
+    s = PlanSamples(
+        codes=np.zeros((2, 128, 128), np.uint8),
+        target=target,
+        step=np.zeros(2, np.int32),
+        frontier=np.arange(2, dtype=np.int32),
+        centroid_ij=np.zeros((2, 2)),
+        steps_seen=1,
+        pairs_seen=2,
+    )
+    path = tmp_path / "train" / "plan_1.npz"
+    write_plan_file(path, s, seed=1)
+    with np.load(path) as z:
+        np.testing.assert_array_equal(np.unpackbits(z["target_bits"], axis=-1), target)
+
+
+def test_tiny_training_checkpoints_and_resumes_to_the_same_weights(tmp_path: Path) -> None:
+    ds = _dataset(tmp_path)
+    exp = ExperimentConfig(
+        name="tiny",
+        model=tiny_config(96),
+        train=TrainConfig(batch_size=4, epochs=2, lr_schedule="cosine"),
+    )
+    # 18 samples / batch 4 = 5 steps per epoch.
+    full = train(
+        exp,
+        data_dir=ds.out_dir,
+        run_dir=tmp_path / "a",
+        weights_out=tmp_path / "a.st",
+        progress=False,
+    )
+    assert full is not None and full.epochs_done == 2 and len(full.history) == 2
+    assert np.isfinite(full.history[-1]["val_loss"])
+    stopped = train(
+        exp,
+        data_dir=ds.out_dir,
+        run_dir=tmp_path / "b",
+        weights_out=tmp_path / "b.st",
+        progress=False,
+        max_steps=7,
+    )
+    assert stopped is None and (tmp_path / "b" / "checkpoint.pt").is_file()
+    resumed = train(
+        exp,
+        data_dir=ds.out_dir,
+        run_dir=tmp_path / "b",
+        weights_out=tmp_path / "b.st",
+        progress=False,
+    )
+    assert resumed is not None and resumed.history == [
+        {**h, "train_time_s": r["train_time_s"]}
+        for h, r in zip(full.history, resumed.history, strict=True)
+    ]
+    a, b = load_weights(tmp_path / "a.st"), load_weights(tmp_path / "b.st")
+    for k, v in a.model.state_dict().items():
+        assert (v == b.model.state_dict()[k]).all(), k
+    assert b.info["config_name"] == "tiny" and b.info["train_samples"] == 18
+    # A checkpoint of another configuration is refused.
+    other = dataclasses.replace(exp, train=dataclasses.replace(exp.train, lr=1e-2))
+    with pytest.raises(InputError, match="another configuration"):
+        train(
+            other,
+            data_dir=ds.out_dir,
+            run_dir=tmp_path / "b",
+            weights_out=tmp_path / "c.st",
+            progress=False,
+        )
+
+
+def test_training_reduces_the_loss(tmp_path: Path) -> None:
+    ds = _dataset(tmp_path)
+    exp = ExperimentConfig(
+        name="tiny", model=tiny_config(96), train=TrainConfig(batch_size=6, epochs=4)
+    )
+    result = train(
+        exp, data_dir=ds.out_dir, run_dir=tmp_path / "r", weights_out=tmp_path / "w", progress=False
+    )
+    assert result is not None
+    losses = [h["val_loss"] for h in result.history]
+    assert min(losses[1:]) < losses[0]
