@@ -49,6 +49,9 @@ class World:
         self.sensor = sensor
         self._noise_rng = noise_rng
         self.space = pymunk.Space()
+        # pymunk's default slop (0.1 length units) would let the body sink 10 cm into a wall:
+        # half the thickness of an interior wall in metres.
+        self.space.collision_slop = 0.001
         for x1, y1, x2, y2 in np.asarray(segments_m, np.float64):
             wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2), 0.0)
             wall.filter = pymunk.ShapeFilter(categories=_WALLS)
@@ -74,8 +77,10 @@ class World:
         """Move for dt seconds with the given world-frame velocity and turn rate."""
         n = self.robot_config.physics_substeps
         h = dt_s / n
+        # Commanded once per call: within the call the contact solver owns the velocity, so
+        # a robot driving into a wall is stopped instead of being pushed into it every substep.
+        self.body.velocity = (vx_mps, vy_mps)
         for _ in range(n):
-            self.body.velocity = (vx_mps, vy_mps)
             self.space.step(h)
         self.body.velocity = (0.0, 0.0)
         self.yaw_rad = wrap_angle(self.yaw_rad + omega_radps * dt_s)
