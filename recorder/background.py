@@ -1,53 +1,33 @@
-"""``BackgroundRunWriter``: the same writer, run in a child process.
+"""``BackgroundRunWriter``: the same writer, run in a child interpreter.
 
-Encoding MCAP and Rerun messages costs a run about 20% of its wall time on env1 when done
-inline; in a child process on another core, the run pays only for pickling each record onto
-a pipe. The child ignores SIGINT/SIGTERM (the parent decides when the run ends) and always
-closes its RunWriter: on the parent's ``close()``, or on end-of-file when the parent died,
-so even a killed run leaves a closed log with an ``interrupted`` status.
+Encoding MCAP and Rerun messages inline costs a run about a fifth of its wall time on env1;
+in a child process on another core, the run pays only for pickling each record onto a pipe.
+The child is a fresh ``python -m recorder.child`` (not a multiprocessing child, so it
+never re-imports the caller's ``__main__``, and works from scripts and notebooks alike). It
+runs in its own session, ignores SIGINT/SIGTERM (the parent decides when the run ends), and
+always closes its RunWriter: on the parent's ``close()``, or on end-of-file when the parent
+died, so even a killed run leaves a closed log with an ``interrupted`` status.
+
+Protocol: the parent writes pickled records to the child's stdin and ``None`` at the end;
+the child prints one JSON line ``{"ready": true}`` once its files are open and one JSON line
+with the result (``ok`` + its write times, or ``error``) after closing them.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import signal
-from multiprocessing.connection import Connection
+import fcntl
+import json
+import os
+import pickle
+import subprocess
+import sys
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
-from recorder.writer import Record, RunWriter, prepare_output
+from recorder.writer import Record, prepare_output
 
-
-def _serve(conn: Connection, out_dir: Path, name: str, rrd: bool, flush_every_steps: int) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    reply: tuple[Any, ...]
-    try:
-        writer = RunWriter(out_dir, name, rrd, overwrite=True, flush_every_steps=flush_every_steps)
-    except BaseException as exc:  # reported to the parent at close()
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
-        return
-    conn.send(("ready",))
-    try:
-        while True:
-            try:
-                record = conn.recv()
-            except EOFError:  # the parent died: close what we have
-                break
-            if record is None:
-                break
-            writer.write(record)
-        writer.close()
-        reply = ("ok", writer.mcap_s, writer.rrd_s)
-    except BaseException as exc:
-        try:
-            writer.close()
-        finally:
-            reply = ("error", f"{type(exc).__name__}: {exc}")
-    try:
-        conn.send(reply)
-    except OSError:
-        pass
+# Room in the pipe for a few steps (a step is ~50-100 KB), so a burst never waits on the child.
+PIPE_BYTES = 1 << 20
 
 
 class BackgroundRunWriter:
@@ -64,38 +44,54 @@ class BackgroundRunWriter:
     ) -> None:
         # Bad output folders are refused here, in the caller's process, before any work.
         self.mcap_path, self.rrd_path = prepare_output(out_dir, name, rrd, overwrite=overwrite)
-        context = multiprocessing.get_context("forkserver")
-        self._conn, child = context.Pipe(duplex=True)
-        self._proc = context.Process(
-            target=_serve,
-            args=(child, Path(out_dir), name, rrd, flush_every_steps),
-            name=f"explog-recorder-{name}",
+        env = dict(os.environ)
+        root = str(Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+        args = [str(Path(out_dir)), name, "1" if rrd else "0", str(flush_every_steps)]
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "recorder.child", *args],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+            start_new_session=True,  # terminal signals go to the run, not to its recorder
         )
-        self._proc.start()
-        child.close()
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._stdin: IO[bytes] = self._proc.stdin
+        try:
+            fcntl.fcntl(self._stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
+        except OSError:  # not Linux, or above /proc/sys/fs/pipe-max-size: default size
+            pass
+        self._stdout: IO[bytes] = self._proc.stdout
         self._closed = False
         self._ready = False
         self.mcap_s = 0.0
         self.rrd_s = 0.0
 
+    def _reply(self) -> dict[str, Any]:
+        line = self._stdout.readline()
+        if not line:
+            return {"error": f"the recorder process exited with code {self._proc.wait()}"}
+        reply: dict[str, Any] = json.loads(line)
+        return reply
+
     def wait_ready(self) -> None:
         """Block until the child has imported its libraries and opened both files.
 
-        Optional: records sent earlier simply wait in the pipe. Benchmarks call it to keep
-        the one-off start-up apart from the per-record cost.
+        Optional: records sent earlier wait in the pipe. Benchmarks call it to keep the
+        one-off start-up apart from the per-record cost.
         """
         if self._ready or self._closed:
             return
-        reply = self._conn.recv()
-        if reply[0] != "ready":
+        reply = self._reply()
+        if "ready" not in reply:
             self._closed = True
-            self._proc.join()
-            raise RuntimeError(f"recorder failed: {reply[1]}")
+            self._proc.wait()
+            raise RuntimeError(f"recorder failed: {reply.get('error')}")
         self._ready = True
 
     def write(self, record: Record) -> None:
         try:
-            self._conn.send(record)
+            pickle.dump(record, self._stdin, protocol=pickle.HIGHEST_PROTOCOL)
         except (BrokenPipeError, ConnectionResetError):
             self.close()  # raises the child's error
             raise RuntimeError("the recorder process stopped unexpectedly") from None
@@ -104,20 +100,22 @@ class BackgroundRunWriter:
         """Finish the log (interrupted status if no RunSummary came) and wait for the child."""
         if self._closed:
             return
-        self._closed = True
-        reply: tuple[Any, ...] = ("error", "the recorder process died")
         try:
-            self._conn.send(None)
+            pickle.dump(None, self._stdin)
+            self._stdin.close()
         except OSError:
             pass
-        try:
-            reply = self._conn.recv()
-            if reply[0] == "ready":
-                reply = self._conn.recv()
-        except (EOFError, OSError):
-            pass
-        self._proc.join()
-        self._conn.close()
-        if reply[0] != "ok":
-            raise RuntimeError(f"recorder failed: {reply[1]}")
-        self.mcap_s, self.rrd_s = reply[1], reply[2]
+        if not self._ready:
+            reply = self._reply()
+            self._ready = "ready" in reply
+            if not self._ready:
+                self._closed = True
+                self._proc.wait()
+                raise RuntimeError(f"recorder failed: {reply.get('error')}")
+        self._closed = True
+        reply = self._reply()
+        self._proc.wait()
+        self._stdout.close()
+        if "ok" not in reply:
+            raise RuntimeError(f"recorder failed: {reply.get('error')}")
+        self.mcap_s, self.rrd_s = float(reply["mcap_s"]), float(reply["rrd_s"])

@@ -38,6 +38,7 @@ class LoggingBudget:
     rrd_s: float  # of which in the Rerun sink's scan/step writes
     rerun_import_s: float  # one-off import of rerun in this process (0 if already imported)
     startup_s: float  # background writer: one-off start of the child process (imports, open)
+    close_s: float  # of logging_s: the final close (background: waiting for the child to drain)
     background: bool  # True: writer in a child process (mcap_s/rrd_s are the child's times)
     mcap_bytes: int
     rrd_bytes: int
@@ -108,7 +109,8 @@ def logging_budget(
         finally:
             t0 = perf_counter()
             writer.close()
-            logging_s += perf_counter() - t0
+            close_s = perf_counter() - t0
+            logging_s += close_s
         total_s = perf_counter() - t_start
         rrd_bytes = writer.rrd_path.stat().st_size if writer.rrd_path is not None else 0
         return LoggingBudget(
@@ -119,6 +121,7 @@ def logging_budget(
             rrd_s=writer.rrd_s,
             rerun_import_s=rerun_import_s,
             startup_s=startup_s,
+            close_s=close_s,
             background=background,
             mcap_bytes=writer.mcap_path.stat().st_size,
             rrd_bytes=rrd_bytes,
@@ -145,6 +148,8 @@ def format_logging_budget(b: LoggingBudget) -> str:
     if b.background:
         lines += [
             f"  child start       {b.startup_s:.3f} s (once per run, not counted)",
+            f"  pickling + pipe   {b.logging_s - b.close_s:.3f} s = {pct(b.logging_s - b.close_s)}",
+            f"  close (drain)     {b.close_s:.3f} s = {pct(b.close_s)}",
             f"  child MCAP work   {b.mcap_s:.3f} s, .rrd work {b.rrd_s:.3f} s (on the other core)",
         ]
     else:

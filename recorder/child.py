@@ -1,0 +1,60 @@
+"""The recorder's child process (``python -m recorder.child``); see :mod:`recorder.background`.
+
+Not imported by the package: running it with ``-m`` must not find it already imported.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from recorder.writer import RunWriter
+
+
+def _serve(args: list[str]) -> int:
+    """Child side: ``out_dir name rrd(0/1) flush_every_steps``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    out_dir, name, rrd, flush = Path(args[0]), args[1], args[2] == "1", int(args[3])
+    source = sys.stdin.buffer
+    reply: dict[str, Any]
+
+    def say(message: dict[str, Any]) -> None:
+        sys.stdout.write(json.dumps(message) + "\n")
+        sys.stdout.flush()
+
+    try:
+        writer = RunWriter(out_dir, name, rrd, overwrite=True, flush_every_steps=flush)
+    except BaseException as exc:
+        say({"error": f"{type(exc).__name__}: {exc}"})
+        return 1
+    say({"ready": True})
+    try:
+        while True:
+            try:
+                record = pickle.load(source)
+            except EOFError:  # the parent died: close what we have (status interrupted)
+                break
+            if record is None:
+                break
+            writer.write(record)
+        writer.close()
+        reply = {"ok": True, "mcap_s": writer.mcap_s, "rrd_s": writer.rrd_s}
+    except BaseException as exc:
+        try:
+            writer.close()
+        finally:
+            reply = {"error": f"{type(exc).__name__}: {exc}"}
+    try:
+        say(reply)
+    except OSError:
+        pass
+    return 0 if "ok" in reply else 1
+
+
+if __name__ == "__main__":
+    sys.exit(_serve(sys.argv[1:]))
