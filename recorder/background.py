@@ -8,7 +8,8 @@ runs in its own session, ignores SIGINT/SIGTERM (the parent decides when the run
 always closes its RunWriter: on the parent's ``close()``, or on end-of-file when the parent
 died, so even a killed run leaves a closed log with an ``interrupted`` status.
 
-Protocol: the parent writes pickled records to the child's stdin and ``None`` at the end;
+Protocol: the parent writes pickled lists of records (the scans since the last step, then
+the step) to the child's stdin and ``None`` at the end;
 the child prints one JSON line ``{"ready": true}`` once its files are open and one JSON line
 with the result (``ok`` + its write times, or ``error``) after closing them.
 """
@@ -24,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import IO, Any
 
+from explorer.records import ScanRecord
 from recorder.writer import Record, prepare_output
 
 # Room in the pipe for a few steps (a step is ~50-100 KB), so a burst never waits on the child.
@@ -62,6 +64,7 @@ class BackgroundRunWriter:
         except OSError:  # not Linux, or above /proc/sys/fs/pipe-max-size: default size
             pass
         self._stdout: IO[bytes] = self._proc.stdout
+        self._scans: list[ScanRecord] = []
         self._closed = False
         self._ready = False
         self.mcap_s = 0.0
@@ -90,8 +93,14 @@ class BackgroundRunWriter:
         self._ready = True
 
     def write(self, record: Record) -> None:
+        # Scans travel in one batch with the next step (the MCAP sink holds them until the
+        # step anyway, so a crash loses nothing more): one pickle per step, not per scan.
+        if isinstance(record, ScanRecord):
+            self._scans.append(record)
+            return
+        batch, self._scans = [*self._scans, record], []
         try:
-            pickle.dump(record, self._stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump(batch, self._stdin, protocol=pickle.HIGHEST_PROTOCOL)
         except (BrokenPipeError, ConnectionResetError):
             self.close()  # raises the child's error
             raise RuntimeError("the recorder process stopped unexpectedly") from None
@@ -101,6 +110,8 @@ class BackgroundRunWriter:
         if self._closed:
             return
         try:
+            if self._scans:
+                pickle.dump(self._scans, self._stdin, protocol=pickle.HIGHEST_PROTOCOL)
             pickle.dump(None, self._stdin)
             self._stdin.close()
         except OSError:

@@ -6,6 +6,7 @@ Not imported by the package: running it with ``-m`` must not find it already imp
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import signal
 import sys
@@ -36,12 +37,13 @@ def _serve(args: list[str]) -> int:
     try:
         while True:
             try:
-                record = pickle.load(source)
+                batch = pickle.load(source)
             except EOFError:  # the parent died: close what we have (status interrupted)
                 break
-            if record is None:
+            if batch is None:
                 break
-            writer.write(record)
+            for record in batch:
+                writer.write(record)
         writer.close()
         reply = {"ok": True, "mcap_s": writer.mcap_s, "rrd_s": writer.rrd_s}
     except BaseException as exc:
@@ -57,4 +59,8 @@ def _serve(args: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(_serve(sys.argv[1:]))
+    code = _serve(sys.argv[1:])
+    # Both files are closed and fsynced and the parent has its reply: skip the interpreter's
+    # teardown (rerun's exit hooks alone take tens of milliseconds the parent would wait for).
+    sys.stdout.flush()
+    os._exit(code)

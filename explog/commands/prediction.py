@@ -126,23 +126,58 @@ def evaluate_model_command(
     device: Annotated[str, typer.Option(help="cpu, cuda or auto.")] = "cpu",
     threads: Annotated[int, typer.Option(help="torch compute threads.")] = 1,
     json_out: Annotated[Path | None, typer.Option("--json", help="Also write JSON.")] = None,
+    card: Annotated[
+        Path | None,
+        typer.Option(help="Also write the model card (e.g. datasets/models/MODEL_CARD.md)."),
+    ] = None,
 ) -> None:
     """Print Table I (paper's row first) for a weights file on a dataset split."""
     import dataclasses
 
     import torch
 
+    from explorer.prediction.benchmarks import inference_benchmark
+    from explorer.prediction.card import model_card, table_json, write_model_card
+    from explorer.prediction.dataset import read_manifest
     from explorer.prediction.evaluate import evaluate_model
+    from explorer.prediction.weights import load_weights
 
     _one_thread()
     torch.set_num_threads(threads)
     table = evaluate_model(
-        weights, data, split=split, n_samples=n_samples, seed=seed, device=device
+        weights,
+        data,
+        split=split,
+        n_samples=n_samples,
+        seed=seed,
+        device=device,
+        with_latency=False,
+    )
+    bench = inference_benchmark(
+        weights, n_samples=n_samples, with_naive=card is not None, device=device, threads=threads
+    )
+    table = dataclasses.replace(
+        table, latency_one_ms=bench.fast_one_ms, latency_batch8_ms=bench.fast_batch_ms
     )
     print(
         f"Table I on {data} [{split}], {table.n_samples} samples, "
         f"{table.n_unknown_cells} unknown area cells, n_s = {n_samples}, seed {seed}"
     )
     print(table.format())
+    print("\n".join(bench.lines()))
     if json_out is not None:
-        json_out.write_text(json.dumps(dataclasses.asdict(table), indent=1) + "\n")
+        json_out.write_text(json.dumps(table_json(table, bench), indent=1) + "\n")
+    if card is not None:
+        loaded = load_weights(weights)
+        text = model_card(
+            weights,
+            info=loaded.info,
+            model_config=dataclasses.asdict(loaded.config),
+            table=table,
+            bench=bench,
+            data_dir=data,
+            dataset_config=read_manifest(data)["config"],
+            split=split,
+        )
+        write_model_card(card, text)
+        print(f"wrote {card}")
