@@ -46,10 +46,16 @@ def _logging_section() -> None:
     warm = dataclasses.replace(config, planner=dataclasses.replace(config.planner, time_cap_s=10))
     for _ in rollout(warm, plan=plan):  # load the compiled kernels before timing
         pass
-    print("env1, I_m seed 0, MCAP + .rrd")
+    repeats = 3
+    print(f"env1, I_m seed 0, MCAP + .rrd; the median-overhead run of {repeats} per writer")
     for background in (False, True):
-        budget = logging_budget(lambda: rollout(config, plan=plan), background=background)
-        print(format_logging_budget(budget))
+        runs = [
+            logging_budget(lambda: rollout(config, plan=plan), background=background)
+            for _ in range(repeats)
+        ]
+        runs.sort(key=lambda b: b.overhead)
+        print(format_logging_budget(runs[len(runs) // 2]))
+        print(f"overheads of the {repeats} runs: " + ", ".join(f"{b.overhead:.1%}" for b in runs))
 
 
 def _step_section() -> None:
