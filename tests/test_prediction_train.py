@@ -213,3 +213,67 @@ def test_training_reduces_the_loss(tmp_path: Path) -> None:
     assert result is not None
     losses = [h["val_loss"] for h in result.history]
     assert min(losses[1:]) < losses[0]
+
+
+def test_scores_from_hand_counted_confusion() -> None:
+    from explorer.prediction.evaluate import confusion
+
+    pred = np.array([1, 1, 0, 0, 1, 0], bool)
+    target = np.array([1, 0, 1, 0, 1, 0], bool)
+    counts = confusion(pred, target)
+    assert (counts.tp, counts.fp, counts.fn, counts.tn) == (2, 1, 1, 2)
+    s = counts.scores()
+    assert s["accuracy"] == pytest.approx(4 / 6) and s["precision"] == pytest.approx(2 / 3)
+    assert s["recall"] == pytest.approx(2 / 3) and s["f1"] == pytest.approx(2 / 3)
+    assert s["iou"] == pytest.approx(2 / 4)
+    masked = confusion(pred, target, np.array([1, 1, 1, 0, 0, 0], bool))
+    assert (masked.tp, masked.fp, masked.fn, masked.tn) == (1, 1, 1, 0)
+
+
+def test_evaluate_model_on_a_tiny_split(tmp_path: Path) -> None:
+    from explorer.prediction.evaluate import PAPER_TABLE_I, evaluate_model
+    from explorer.prediction.weights import save_weights
+    from tests.prediction_helpers import tiny_model
+
+    ds = _dataset(tmp_path)
+    save_weights(tmp_path / "w.st", tiny_model(96))
+    table = evaluate_model(tmp_path / "w.st", ds.out_dir, progress=False, with_latency=False)
+    assert table.n_samples == 6 and table.n_unknown_cells > 0
+    assert all(0.0 <= table.all_cells[k] <= 1.0 for k in ("accuracy", "iou"))
+    text = table.format()
+    assert f"{PAPER_TABLE_I['f1']:.3f}" in text and "unknown cells" in text
+    again = evaluate_model(tmp_path / "w.st", ds.out_dir, progress=False, with_latency=False)
+    assert again == table  # seeded dropout masks
+
+
+def test_model_card_holds_the_measured_figures_and_sha256(tmp_path: Path) -> None:
+    import hashlib
+
+    from explorer.prediction.benchmarks import inference_benchmark
+    from explorer.prediction.card import model_card
+    from explorer.prediction.evaluate import evaluate_model
+    from explorer.prediction.infer import Predictor
+
+    ds = _dataset(tmp_path)
+    exp = ExperimentConfig(
+        name="tiny", model=tiny_config(96), train=TrainConfig(batch_size=9, epochs=1)
+    )
+    result = train(
+        exp, data_dir=ds.out_dir, run_dir=tmp_path / "r", weights_out=tmp_path / "w", progress=False
+    )
+    assert result is not None
+    loaded = load_weights(tmp_path / "w")
+    table = evaluate_model(tmp_path / "w", ds.out_dir, progress=False, with_latency=False)
+    bench = inference_benchmark(predictor=Predictor(loaded.model), n_frontiers=2, repeats=1)
+    text = model_card(
+        tmp_path / "w",
+        info=loaded.info,
+        model_config=dataclasses.asdict(loaded.config),
+        table=table,
+        bench=bench,
+        data_dir=ds.out_dir,
+        dataset_config=read_manifest(ds.out_dir)["config"],
+        split="test",
+    )
+    assert hashlib.sha256((tmp_path / "w").read_bytes()).hexdigest() in text
+    assert table.format() in text and "| train | 3 | 18 | 17,653 |" in text

@@ -12,7 +12,7 @@ import torch
 from explog.commands.run import build_config, run_experiment
 from explorer.config import PREDICTION_METHODS
 from explorer.prediction.infer import Predictor
-from explorer.prediction.model import ModelConfig, UNet
+from explorer.prediction.model import ModelConfig, UNet, initialize
 from explorer.prediction.weights import save_weights
 from explorer.records import StepRecord
 from explorer.rollout import rollout
@@ -23,9 +23,10 @@ TINY = ModelConfig(input_size=96, encoder_widths=(4, 4, 8, 8), decoder_widths=(8
 
 @pytest.fixture(scope="module")
 def tiny_weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    torch.manual_seed(0)  # test-only initialisation of the stand-in network
     path = tmp_path_factory.mktemp("w") / "tiny.safetensors"
-    save_weights(path, UNet(TINY))
+    model = UNet(TINY)
+    initialize(model, torch.Generator().manual_seed(0))
+    save_weights(path, model)
     return path
 
 

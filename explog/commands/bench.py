@@ -58,6 +58,12 @@ def _logging_section() -> None:
         print(f"overheads of the {repeats} runs: " + ", ".join(f"{b.overhead:.1%}" for b in runs))
 
 
+def _prediction_section() -> None:
+    from explorer.prediction.benchmarks import inference_benchmark
+
+    print("\n".join(inference_benchmark().lines()))
+
+
 def _step_section() -> None:
     from explog.step_bench import step_breakdown
     from explorer.config import RunConfig
@@ -77,6 +83,11 @@ SECTIONS: list[BenchSection] = [
         "logging",
         "what the MCAP log and the Rerun recording cost a run (env1), inline and in a child",
         _logging_section,
+    ),
+    BenchSection(
+        "prediction",
+        "MC-dropout inference, n_s = 10: fast path vs n_s full forward passes, 8 frontiers",
+        _prediction_section,
     ),
     BenchSection(
         "step",

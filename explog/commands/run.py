@@ -72,8 +72,11 @@ def load_predictor(config: RunConfig):  # type: ignore[no-untyped-def]
     """The shipped prediction model, when the run needs it (torch is imported only then)."""
     if not config.uses_prediction:
         return None
+    import torch
+
     from explorer.prediction.infer import Predictor
 
+    torch.set_num_threads(1)  # SPEC 9: one compute thread per run; sweeps use processes
     return Predictor.load(config.prediction.weights_path, device=config.prediction.device)
 
 

@@ -1,0 +1,107 @@
+"""Named training configurations: the paper's, and the one shipped for two CPU cores.
+
+``paper`` is the paper's section III-A exactly (256 x 256 input, ResNet-18 widths, batch 128,
+100 epochs, lr 1e-3, weight decay 3e-5, dropout 0.2, random flips). ``cpu`` is what
+``datasets/models/unet_cpu.safetensors`` was trained with; its deviations from ``paper`` are
+listed in :data:`CPU_DEVIATIONS` (and in the model card). The decoder widths of both (the paper
+does not give them) are the usual U-Net/ResNet choice of halving per level.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from explorer.errors import InputError
+from explorer.prediction.model import ModelConfig
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings of ``explog train``."""
+
+    batch_size: int = 128
+    """Samples per optimiser step."""
+    epochs: int = 100
+    """Passes over the training split."""
+    lr: float = 1e-3
+    """AdamW learning rate."""
+    weight_decay: float = 3e-5
+    """AdamW (decoupled) weight decay."""
+    flips: bool = True
+    """Random horizontal and vertical flips of every training sample."""
+    lr_schedule: str = "constant"
+    """"constant" (the paper states no schedule) or "cosine" (per step, to 0 at the end)."""
+    seed: int = 0
+    """Seeds initialisation, shuffling, flips and dropout masks (one SeedSequence child each)."""
+
+    def __post_init__(self) -> None:
+        for name in ("batch_size", "epochs"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value <= 0:
+                raise InputError(f"TrainConfig.{name} must be a positive integer, got {value!r}")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise InputError(
+                f"TrainConfig.lr_schedule must be constant or cosine, got {self.lr_schedule!r}"
+            )
+        if not self.lr > 0 or self.weight_decay < 0:
+            raise InputError(
+                "TrainConfig needs lr > 0 and weight_decay >= 0, "
+                f"got {self.lr}, {self.weight_decay}"
+            )
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A named (model, training) pair."""
+
+    name: str
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_dict(data: dict[str, Any]) -> ExperimentConfig:
+        return ExperimentConfig(
+            name=str(data["name"]),
+            model=ModelConfig(**data["model"]),
+            train=TrainConfig(**data["train"]),
+        )
+
+
+PAPER = ExperimentConfig(name="paper")
+
+CPU = ExperimentConfig(
+    name="cpu",
+    model=ModelConfig(
+        input_size=160,
+        encoder_widths=(32, 64, 128, 256),
+        decoder_widths=(128, 64, 32, 16, 16),
+    ),
+    train=TrainConfig(batch_size=32, epochs=3, lr_schedule="cosine"),
+)
+
+CPU_DEVIATIONS = (
+    "input: the central 160 x 160 of the stored 256 x 256 crop (same centre cell, same 80 x 80 "
+    "area), for 0.39x the compute",
+    "widths: ResNet-18 stages of 32/64/128/256 channels instead of 64/128/256/512 (same depth), "
+    "decoder 128/64/32/16/16 instead of 256/128/64/32/16",
+    "batch 32 instead of 128 (more steps per epoch on a small dataset)",
+    "3 epochs instead of 100 (the paper's dataset size, one CPU core for about an hour)",
+    "cosine learning-rate decay from 1e-3 to 0 over the run (the paper states none), since "
+    "3 epochs at a constant rate end far from a minimum",
+)
+
+PRESETS = {"paper": PAPER, "cpu": CPU}
+
+
+def preset(name: str) -> ExperimentConfig:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise InputError(
+            f"unknown training configuration {name!r}; choose one of {', '.join(PRESETS)}"
+        ) from None

@@ -1,0 +1,183 @@
+"""Fast MC-dropout decoder: the same numbers as n_s full forward passes, far less work.
+
+Every step below is exact (equal to the plain forward pass up to float rounding):
+
+1. The encoder has no dropout and BN in eval mode is fixed: run it once per frontier.
+2. The first decoder block sees only encoder features, so its output before dropout is the same
+   for every pass: compute it once per frontier, then apply the n_s masks.
+3. Eval-mode BN is an affine map: fold it into the preceding convolution.
+4. The first convolution of a block is linear in its concatenated input, conv(cat(u, s)) =
+   conv_u(u) + conv_s(s): the skip half is computed once per frontier and added to every pass.
+5. A 3x3 convolution of a nearest-upsampled map equals four 2x2 convolutions of the
+   low-resolution map, one per output phase (2.25x fewer multiply-adds), each written to its
+   stride-2 sub-grid. Zero padding of the upsampled map at the image border is zero padding
+   of the low-resolution map, so borders stay exact.
+6. Only the window of cells the central area depends on is computed at each level; zero
+   padding is applied only where a window reaches the image border.
+7. Frontiers are decoded in small chunks so that the working set stays in cache.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from explorer.prediction.model import DecoderBlock, UNet
+
+# Output phase a of a nearest x2 upsampling followed by a 3x3 kernel: which of the kernel's
+# three taps (rows) fall on low-resolution offsets (-1, 0) for a = 0 and (0, +1) for a = 1.
+_PHASE_TAPS = torch.tensor(
+    [[[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]], [[1.0, 1.0, 0.0], [0.0, 0.0, 1.0]]]
+)  # (2 phases, 2 low-res taps, 3 kernel taps)
+
+
+@dataclass(frozen=True)
+class FoldedBlock:
+    """A decoder block with BN folded in and its first convolution split and polyphased."""
+
+    phase_kernels: torch.Tensor  # (4, C, C_up, 2, 2), phase (a, b) at index 2a + b
+    skip_weight: torch.Tensor | None  # (C, C_skip, 3, 3)
+    bias1: torch.Tensor  # (C,)
+    weight2: torch.Tensor  # (C, C, 3, 3)
+    bias2: torch.Tensor  # (C,)
+
+
+def _bn_scale_shift(bn: torch.nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
+    assert bn.running_var is not None and bn.running_mean is not None
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    return scale, bn.bias - bn.running_mean * scale
+
+
+@torch.no_grad()
+def fold_block(block: DecoderBlock) -> FoldedBlock:
+    s1, t1 = _bn_scale_shift(block.conv1.bn)
+    s2, t2 = _bn_scale_shift(block.conv2.bn)
+    w1 = block.conv1.conv.weight * s1[:, None, None, None]
+    w_up = w1[:, : block.c_up]
+    taps = _PHASE_TAPS.to(w1)
+    phases = [
+        torch.einsum("pi,ocij,qj->ocpq", taps[a], w_up, taps[b]) for a in (0, 1) for b in (0, 1)
+    ]
+    return FoldedBlock(
+        phase_kernels=torch.stack(phases),
+        skip_weight=w1[:, block.c_up :].contiguous() if block.c_skip else None,
+        bias1=t1,
+        weight2=block.conv2.conv.weight * s2[:, None, None, None],
+        bias2=t2,
+    )
+
+
+def fast_windows(model: UNet) -> list[tuple[int, int]]:
+    """Output window ``[lo, hi)`` (rows = cols) of each decoder block, deepest first."""
+    size = model.config.input_size
+    lo, hi = model.config.area_start, model.config.area_start + model.config.area_size
+    windows = [(lo, hi)]  # the last block; the head is 1x1
+    for _ in range(len(model.decoder) - 1):
+        mid_lo, mid_hi = max(lo - 1, 0), min(hi + 1, size)  # conv2 input
+        i_lo, i_hi = mid_lo // 2, math.ceil(mid_hi / 2)  # low-res rows of the phases
+        size //= 2
+        lo, hi = max(i_lo - 1, 0), min(i_hi + 1, size)
+        windows.append((lo, hi))
+    return windows[::-1]
+
+
+def _window(x: torch.Tensor, x_lo: int, need_lo: int, need_hi: int, size: int) -> torch.Tensor:
+    """Rows/cols [need_lo, need_hi) of window x (starting at x_lo), zeros outside [0, size)."""
+    lo, hi = max(need_lo, 0), min(need_hi, size)
+    xs = x[:, :, lo - x_lo : hi - x_lo, lo - x_lo : hi - x_lo]
+    pad_lo, pad_hi = lo - need_lo, need_hi - hi
+    if pad_lo or pad_hi:
+        xs = F.pad(xs, (pad_lo, pad_hi, pad_lo, pad_hi))
+    return xs
+
+
+def _block(
+    fb: FoldedBlock,
+    prev: torch.Tensor,
+    prev_lo: int,
+    skip: torch.Tensor | None,
+    out_lo: int,
+    out_hi: int,
+    size: int,
+) -> torch.Tensor:
+    """Block output (after ReLU, before dropout) on [out_lo, out_hi) of a level of side size.
+
+    ``prev`` has P x F rows (pass-major), ``skip`` F rows.
+    """
+    mid_lo, mid_hi = max(out_lo - 1, 0), min(out_hi + 1, size)
+    i_lo, i_hi = mid_lo // 2, math.ceil(mid_hi / 2)
+    n = i_hi - i_lo
+    low = _window(prev, prev_lo, i_lo - 1, i_hi + 1, size // 2)
+    # Each phase lands on its own stride-2 sub-grid of the even-aligned window [2 i_lo, 2 i_hi).
+    y = prev.new_empty((prev.shape[0], fb.bias1.shape[0], 2 * n, 2 * n))
+    phase_bias = None if skip is not None else fb.bias1
+    low = low.contiguous()
+    for a in (0, 1):
+        for b in (0, 1):
+            # A 2x2 conv over the whole window (contiguous input, ~5% extra cells) and the
+            # phase's n x n part of it.
+            full = F.conv2d(low, fb.phase_kernels[2 * a + b], phase_bias)
+            y[:, :, a::2, b::2] = full[:, :, a : a + n, b : b + n]
+    if skip is not None:
+        assert fb.skip_weight is not None
+        s = _window(skip, 0, 2 * i_lo - 1, 2 * i_hi + 1, size)
+        ys = F.conv2d(s, fb.skip_weight, fb.bias1)
+        y = y.view(-1, ys.shape[0], *y.shape[1:]).add_(ys).view(y.shape)
+    y = torch.relu_(y)
+    # y covers [2 i_lo, 2 i_hi), which holds conv2's input [mid_lo, mid_hi); convolve all of it
+    # (contiguous input; padded only at the image border) and keep [out_lo, out_hi).
+    need_lo, need_hi = min(2 * i_lo, out_lo - 1), max(2 * i_hi, out_hi + 1)
+    z = F.conv2d(_window(y, 2 * i_lo, need_lo, need_hi, size), fb.weight2, fb.bias2)
+    o = out_lo - need_lo - 1
+    return torch.relu_(z[:, :, o : o + out_hi - out_lo, o : o + out_hi - out_lo])
+
+
+@torch.no_grad()
+def decode_fast(
+    model: UNet,
+    feats: list[torch.Tensor],
+    keeps: list[torch.Tensor],
+    *,
+    folded: list[FoldedBlock] | None = None,
+    frontiers_per_chunk: int = 2,
+) -> torch.Tensor:
+    """Sigmoid outputs ``(n_s, F, A, A)`` over the area, from encoder features of F frontiers.
+
+    keeps: per block ``(n_s, F, C_k)`` masks, as for the naive path.
+    """
+    folded = folded or [fold_block(b) for b in model.decoder]
+    windows = fast_windows(model)
+    n_samples, n_front = keeps[0].shape[:2]
+    skips = model.skip_features(feats)
+    scale = [1.0 / (1.0 - b.dropout.p) for b in model.decoder]
+    out = []
+    for c0 in range(0, n_front, frontiers_per_chunk):
+        fs = slice(c0, min(c0 + frontiers_per_chunk, n_front))
+        size = model.config.input_size // 16
+        lo, hi = windows[0]
+        y = _block(folded[0], feats[4][fs], 0, skips[0][fs], lo, hi, size)  # type: ignore[index]
+        y = y.repeat(n_samples, 1, 1, 1)  # (n_s * f, C, h, w), pass-major
+        for k in range(len(model.decoder)):
+            if k:
+                size *= 2
+                skip = skips[k]
+                y = _block(
+                    folded[k],
+                    y,
+                    windows[k - 1][0],
+                    None if skip is None else skip[fs],
+                    windows[k][0],
+                    windows[k][1],
+                    size,
+                )
+            keep = keeps[k][:, fs].reshape(y.shape[0], -1) * scale[k]
+            y = y.mul_(keep[:, :, None, None])
+        # The 1x1 head as a channel contraction: oneDNN is slow for one output channel.
+        logits = torch.einsum("bchw,c->bhw", y, model.head.weight[0, :, 0, 0])
+        assert model.head.bias is not None
+        probs = torch.sigmoid(logits + model.head.bias[0])
+        out.append(probs.view(n_samples, -1, *probs.shape[1:]))
+    return torch.cat(out, dim=1)

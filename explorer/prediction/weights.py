@@ -1,0 +1,109 @@
+"""Model weights as safetensors (no pickle), with the architecture in the file's metadata.
+
+Metadata keys (all strings, as safetensors requires):
+
+- ``format``: :data:`WEIGHTS_FORMAT`; ``format_version``: :data:`WEIGHTS_FORMAT_VERSION`.
+- ``model_config``: JSON of :class:`explorer.prediction.model.ModelConfig`.
+- ``info``: JSON of free-form provenance (configuration name, data, training time).
+
+Loading checks every one of these and every tensor's name and shape against the model the
+config builds; any problem is one :class:`InputError` line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from explorer.errors import InputError
+from explorer.prediction.model import ModelConfig, UNet
+
+WEIGHTS_FORMAT = "explog-unet-mcdropout"
+WEIGHTS_FORMAT_VERSION = "1"
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadedWeights:
+    """A model built from a weights file, in eval mode, with the file's provenance."""
+
+    model: UNet
+    config: ModelConfig
+    info: dict[str, Any]
+
+
+def save_weights(path: str | Path, model: UNet, *, info: dict[str, Any] | None = None) -> None:
+    """Write the model's parameters and buffers atomically (temp name, then rename)."""
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    metadata = {
+        "format": WEIGHTS_FORMAT,
+        "format_version": WEIGHTS_FORMAT_VERSION,
+        "model_config": json.dumps(dataclasses.asdict(model.config)),
+        "info": json.dumps(info or {}, sort_keys=True),
+    }
+    tmp = path.with_name(path.name + ".partial")
+    save_file(tensors, str(tmp), metadata=metadata)
+    os.replace(tmp, path)
+
+
+def _fix(path: Path) -> str:
+    return (
+        f"{path}: pass a weights file written by `explog train` (see datasets/models/MODEL_CARD.md)"
+    )
+
+
+def load_weights(path: str | Path, *, device: str = "cpu") -> LoadedWeights:
+    """Build the model a weights file describes and load it; InputError on any problem."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"weights file not found: {_fix(path)}")
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            metadata = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (not a dict)
+    except Exception as exc:  # safetensors raises its own error types, or OSError
+        raise InputError(
+            f"weights file is truncated or not safetensors ({type(exc).__name__}): {_fix(path)}"
+        ) from None
+    if metadata.get("format") != WEIGHTS_FORMAT:
+        raise InputError(f"weights file has no {WEIGHTS_FORMAT!r} metadata: {_fix(path)}")
+    if metadata.get("format_version") != WEIGHTS_FORMAT_VERSION:
+        raise InputError(
+            f"weights format version {metadata.get('format_version')!r} is not "
+            f"{WEIGHTS_FORMAT_VERSION!r}: {_fix(path)}"
+        )
+    try:
+        config = ModelConfig(**json.loads(metadata["model_config"]))
+        info = json.loads(metadata.get("info", "{}"))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"weights file has a bad model_config ({exc}): {_fix(path)}") from None
+    model = UNet(config)
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(tensors))
+    extra = sorted(set(tensors) - set(expected))
+    if missing or extra:
+        name = (missing or extra)[0]
+        kind = "lacks tensor" if missing else "has unexpected tensor"
+        raise InputError(f"weights file {kind} {name!r} for its model_config: {_fix(path)}")
+    for name, ref in expected.items():
+        got = tensors[name]
+        if tuple(got.shape) != tuple(ref.shape) or got.dtype != ref.dtype:
+            raise InputError(
+                f"weights tensor {name!r} is {got.dtype} {tuple(got.shape)}, expected "
+                f"{ref.dtype} {tuple(ref.shape)}: {_fix(path)}"
+            )
+        if got.is_floating_point() and not bool(torch.isfinite(got).all()):
+            raise InputError(f"weights tensor {name!r} has NaN or inf values: {_fix(path)}")
+    model.load_state_dict(tensors)
+    model.eval()
+    return LoadedWeights(model=model.to(device), config=config, info=info)
