@@ -176,3 +176,24 @@ def test_sigint_during_a_real_run_leaves_an_interrupted_log(tmp_path: Path) -> N
     assert log.status == "interrupted" and not log.truncated
     assert len(log.steps) >= 1 and log.summary is not None
     assert not list(out.glob("*.partial"))
+
+
+def test_same_seed_gives_the_same_messages_on_every_channel_but_timing(
+    two_rooms_path: Path, tmp_path: Path
+) -> None:
+    from explog.commands.run import build_config, run_experiment
+    from recorder import topics
+    from tests.test_recorder_integrity import _digests
+
+    config = build_config(two_rooms_path, "I_m", 3, score_all=True)
+    a = run_experiment(config, tmp_path / "a", rrd=False)
+    b = run_experiment(config, tmp_path / "b", rrd=False, background=False)
+    da, db = _digests(a.mcap_path), _digests(b.mcap_path)
+    assert set(da) == set(db) and len(da) >= 9
+    for topic in da:
+        if topic in topics.NONDETERMINISTIC:
+            assert da[topic] != db[topic]
+        else:
+            assert da[topic] == db[topic], topic
+    c = run_experiment(build_config(two_rooms_path, "I_m", 4), tmp_path / "c", rrd=False)
+    assert _digests(c.mcap_path)["/robot/pose"] != da["/robot/pose"]
