@@ -185,7 +185,7 @@ def test_same_seed_gives_the_same_messages_on_every_channel_but_timing(
     from recorder import topics
     from tests.test_recorder_integrity import _digests
 
-    config = build_config(two_rooms_path, "I_m", 3, score_all=True)
+    config = build_config(two_rooms_path, "I_m", 3)
     a = run_experiment(config, tmp_path / "a", rrd=False)
     b = run_experiment(config, tmp_path / "b", rrd=False, background=False)
     da, db = _digests(a.mcap_path), _digests(b.mcap_path)
