@@ -77,7 +77,11 @@ def load_predictor(config: RunConfig):  # type: ignore[no-untyped-def]
     from explorer.prediction.infer import Predictor
 
     torch.set_num_threads(1)  # SPEC 9: one compute thread per run; sweeps use processes
-    return Predictor.load(config.prediction.weights_path, device=config.prediction.device)
+    weights = Path(config.prediction.weights_path)
+    if not weights.is_absolute() and not weights.exists():
+        # The default names the shipped file relative to the repository root.
+        weights = Path(__file__).resolve().parents[2] / weights
+    return Predictor.load(weights, device=config.prediction.device)
 
 
 def run_experiment(
