@@ -14,6 +14,34 @@ import numpy as np
 from explorer.records import PredictionSet
 
 
+def average_patches(
+    prediction: PredictionSet, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Patches on the map grid: (mean, variance, count), each (H, W).
+
+    ``mean``/``variance`` (float64) average the patches covering each cell (0 where none
+    does); ``count`` (int32) is how many do. Patches sticking out of the map are clipped.
+    """
+    h, w = shape
+    total = np.zeros((h, w), np.float64)
+    total_var = np.zeros((h, w), np.float64)
+    count = np.zeros((h, w), np.int32)
+    for (i0, j0), mean, var in zip(
+        prediction.offsets_ij, prediction.mean, prediction.variance, strict=True
+    ):
+        a_i, a_j = mean.shape
+        r0, r1 = max(int(i0), 0), min(int(i0) + a_i, h)
+        c0, c1 = max(int(j0), 0), min(int(j0) + a_j, w)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        src = (slice(r0 - int(i0), r1 - int(i0)), slice(c0 - int(j0), c1 - int(j0)))
+        total[r0:r1, c0:c1] += mean[src]
+        total_var[r0:r1, c0:c1] += var[src]
+        count[r0:r1, c0:c1] += 1
+    n = np.maximum(count, 1)
+    return total / n, total_var / n, count
+
+
 def prediction_layers(
     prob: np.ndarray, unknown: np.ndarray, prediction: PredictionSet
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -21,28 +49,10 @@ def prediction_layers(
 
     ``prob``: (H, W) float64 current-map probability; ``unknown``: (H, W) bool.
     """
-    h, w = prob.shape
-    total = np.zeros((h, w), np.float64)
-    total_var = np.zeros((h, w), np.float64)
-    count = np.zeros((h, w), np.int32)
-    if prediction.mean.shape[0]:
-        area = prediction.mean.shape[1]
-        for (i0, j0), mean, var in zip(
-            prediction.offsets_ij, prediction.mean, prediction.variance, strict=True
-        ):
-            # Clip the patch to the map: areas of frontiers near the edge stick out.
-            a0, b0 = max(0, -int(i0)), max(0, -int(j0))
-            a1, b1 = min(area, h - int(i0)), min(area, w - int(j0))
-            if a1 <= a0 or b1 <= b0:
-                continue
-            rows = slice(int(i0) + a0, int(i0) + a1)
-            cols = slice(int(j0) + b0, int(j0) + b1)
-            total[rows, cols] += mean[a0:a1, b0:b1]
-            total_var[rows, cols] += var[a0:a1, b0:b1]
-            count[rows, cols] += 1
+    mean, var, count = average_patches(prediction, prob.shape)
     covered = unknown & (count > 0)
     pred_prob = prob.astype(np.float64, copy=True)
-    pred_var = np.zeros((h, w), np.float64)
-    pred_prob[covered] = total[covered] / count[covered]
-    pred_var[covered] = total_var[covered] / count[covered]
+    pred_var = np.zeros(prob.shape, np.float64)
+    pred_prob[covered] = mean[covered]
+    pred_var[covered] = var[covered]
     return pred_prob, pred_var

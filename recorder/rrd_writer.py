@@ -35,6 +35,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from explorer.grid import GridGeometry
+from explorer.prediction_map import average_patches
 from explorer.records import Pose2D, PredictionSet, RunStart, RunSummary, ScanRecord, StepRecord
 from recorder.codec import time_ns
 from recorder.display import PALETTE, display_metric, value_colors
@@ -54,29 +55,6 @@ def occupancy_u8(log_odds: np.ndarray, observed: np.ndarray) -> np.ndarray:
     out = np.rint(100.0 * p).astype(np.uint8)
     out[~np.asarray(observed, dtype=bool)] = 255
     return out
-
-
-def prediction_layers(prediction: PredictionSet, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
-    """(mean, variance, covered) on the map grid; overlapping patches are averaged (SPEC 6)."""
-    height, width = shape
-    total_mean = np.zeros(shape)
-    total_var = np.zeros(shape)
-    count = np.zeros(shape)
-    for (i0, j0), mean, var in zip(
-        prediction.offsets_ij, prediction.mean, prediction.variance, strict=True
-    ):
-        a_i, a_j = mean.shape
-        r0, r1 = max(int(i0), 0), min(int(i0) + a_i, height)
-        c0, c1 = max(int(j0), 0), min(int(j0) + a_j, width)
-        if r0 >= r1 or c0 >= c1:
-            continue
-        src = (slice(r0 - int(i0), r1 - int(i0)), slice(c0 - int(j0), c1 - int(j0)))
-        total_mean[r0:r1, c0:c1] += mean[src]
-        total_var[r0:r1, c0:c1] += var[src]
-        count[r0:r1, c0:c1] += 1
-    covered = count > 0
-    n = np.maximum(count, 1)
-    return total_mean / n, total_var / n, covered
 
 
 def _grid_map(image: np.ndarray, geometry: GridGeometry, z: float, **kwargs: object) -> rr.GridMap:
@@ -327,7 +305,8 @@ class RrdSink:
         rec.log("planner/goal", rr.Scalars([goal.information, goal.utility, goal.path_cost_m]))
 
     def _prediction(self, prediction: PredictionSet, geometry: GridGeometry) -> None:
-        mean, var, covered = prediction_layers(prediction, geometry.shape)
+        mean, var, count = average_patches(prediction, geometry.shape)
+        covered = count > 0
         alpha = np.where(covered, 200, 0).astype(np.uint8)
         grey = _u8(1.0 - np.clip(mean, 0.0, 1.0))  # free white, occupied black, as the map
         mean_rgba = np.dstack([grey, grey, grey, alpha])

@@ -50,7 +50,13 @@ def test_mcap_and_rerun_only_in_recorder() -> None:
 
 
 def test_recorder_uses_only_explorer_record_types() -> None:
-    allowed = {"explorer.records", "explorer.grid", "explorer.errors", "explorer.config"}
+    allowed = {
+        "explorer.records",
+        "explorer.grid",
+        "explorer.errors",
+        "explorer.config",
+        "explorer.prediction_map",  # pure numpy: patches onto the grid, for display
+    }
     for path, names in _imports("recorder").items():
         tops = {_top(n) for n in names}
         assert not tops & {"analysis", "explog"}, path
