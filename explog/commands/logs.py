@@ -22,7 +22,12 @@ def describe_log(path: Path) -> str:
     log = read_log(path)
     cfg = log.start.config
     versions = json.loads(log.metadata.get("package_versions", "{}"))
-    ending = log.status + (", truncated (writer killed)" if log.truncated else "")
+    if not log.truncated:
+        ending = log.status
+    elif log.summary is None:
+        ending = "truncated (writer killed before its status record)"
+    else:
+        ending = f"{log.status}, truncated (file cut after its status record)"
     lines = [
         f"log               {log.path}",
         f"status            {ending}",
