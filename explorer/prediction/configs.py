@@ -90,7 +90,7 @@ CPU_DEVIATIONS = (
     "widths: ResNet-18 stages of 32/64/128/256 channels instead of 64/128/256/512 (same depth), "
     "decoder 128/64/32/16/16 instead of 256/128/64/32/16",
     "batch 32 instead of 128 (more steps per epoch on a small dataset)",
-    "3 epochs instead of 100 (the paper's dataset size, one CPU core for about an hour)",
+    "3 epochs instead of 100 (at the paper's dataset size, about 45 minutes of this 2-core CPU)",
     "cosine learning-rate decay from 1e-3 to 0 over the run (the paper states none), since "
     "3 epochs at a constant rate end far from a minimum",
 )
