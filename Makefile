@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/explog run --env datasets/environments/env1.json --method I_m --seed 0 --out runs/env1_I_m_s0 --overwrite
+	$(BIN)/explog run --env datasets/environments/env1.json --method PI_m --seed 0 --out runs/env1_PI_m_s0 --overwrite
 
 lint: $(STAMP)
 	$(BIN)/ruff check explorer recorder analysis explog tests
