@@ -167,6 +167,3 @@ class PathFollower:
             remaining -= t
             if t < 1e-9:
                 break
-
-    def remaining_waypoints(self) -> list[tuple[float, float]]:
-        return list(self.waypoints)

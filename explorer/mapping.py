@@ -14,7 +14,7 @@ import numpy as np
 
 from explorer.config import MappingConfig
 from explorer.grid import GridGeometry
-from explorer.raycast import max_cells, traverse
+from explorer.raycast import traverse
 
 
 @nb.njit(cache=True, nogil=True)
@@ -149,6 +149,3 @@ def disk_cells(
     keep = (cx - x_m) ** 2 + (cy - y_m) ** 2 <= radius_m**2
     keep &= (ii >= 0) & (jj >= 0) & (ii < geometry.height) & (jj < geometry.width)
     return (ii[keep], jj[keep]), int(keep.sum())
-
-
-__all__ = ["OccupancyMap", "disk_cells", "max_cells"]

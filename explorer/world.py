@@ -66,7 +66,6 @@ class World:
         self.space.add(self.body, shape)
         self.yaw_rad = float(start.yaw_rad)
         self._query_filter = pymunk.ShapeFilter(mask=_WALLS)
-        self.segment_queries = 0
 
     @property
     def pose(self) -> Pose2D:
@@ -98,7 +97,6 @@ class World:
             if info is not None:
                 ranges[k] = info.alpha * s.max_range_m
                 hits[k] = True
-        self.segment_queries += s.n_beams
         # Noise is drawn for every beam so the stream does not depend on what was hit.
         noise = self._noise_rng.normal(0.0, s.range_noise_std_m, s.n_beams)
         noisy = np.clip(ranges + noise, 0.0, s.max_range_m)
