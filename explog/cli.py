@@ -9,6 +9,7 @@ from explog.commands import logs as _logs  # noqa: F401
 from explog.commands import prediction as _prediction  # noqa: F401
 from explog.commands import run as _run  # noqa: F401
 from explog.commands import sweep as _sweep  # noqa: F401
+from explog.commands import verify as _verify  # noqa: F401
 
 __all__ = ["app"]
 

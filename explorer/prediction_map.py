@@ -9,8 +9,11 @@ keeps the current map's probability and has variance 0.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from explorer.metrics import MapLayers
 from explorer.records import PredictionSet
 
 
@@ -56,3 +59,18 @@ def prediction_layers(
     pred_prob[covered] = mean[covered]
     pred_var[covered] = var[covered]
     return pred_prob, pred_var
+
+
+def decision_layers(
+    log_odds: np.ndarray, observed: np.ndarray, prediction: PredictionSet | None
+) -> MapLayers:
+    """The layers every metric of a decision step reads: the map, plus the prediction map.
+
+    The rollout scores viewpoints on these and analysis recomputes the logged values from the
+    same function, so online and offline values agree bit for bit.
+    """
+    base = MapLayers.from_map(log_odds, observed)
+    if prediction is None:
+        return base
+    pred_prob, pred_var = prediction_layers(base.prob, base.unknown, prediction)
+    return dataclasses.replace(base, pred_prob=pred_prob, pred_var=pred_var)

@@ -18,9 +18,9 @@ from explorer.config import METHODS, PREDICTION_METHODS, RunConfig
 from explorer.env import ExplorationEnv, PathFollower
 from explorer.floorplan import FloorPlan, load_plan
 from explorer.frontiers import detect_frontiers
-from explorer.metrics import MapLayers
 from explorer.planner import Decision, decide
 from explorer.planning import inflate, polyline_cells
+from explorer.prediction_map import decision_layers
 from explorer.records import (
     FrontierSet,
     PredictionSet,
@@ -168,10 +168,7 @@ def _decide(
     )
     timings["frontiers_s"] = time.perf_counter() - t0
     prediction = None
-    pred_prob = pred_var = None
     if predictor is not None and any(m in PREDICTION_METHODS for m in metrics):
-        from explorer.prediction_map import prediction_layers
-
         t0 = time.perf_counter()
         prediction = predictor.predict(
             env.map.log_odds,
@@ -182,11 +179,8 @@ def _decide(
             n_samples=config.prediction.n_samples,
         )
         timings["network_s"] = time.perf_counter() - t0
-        pred_prob, pred_var = prediction_layers(
-            env.map.probabilities(), env.map.unknown, prediction
-        )
     t0 = time.perf_counter()
-    layers = MapLayers.from_map(env.map.log_odds, env.map.observed, pred_prob, pred_var)
+    layers = decision_layers(env.map.log_odds, env.map.observed, prediction)
     timings["layers_s"] = time.perf_counter() - t0
     decision = decide(
         layers, frontiers, pose, env.geometry, config, metrics=metrics, rng=env.viewpoint_rng
