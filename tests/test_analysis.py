@@ -51,3 +51,23 @@ def test_time_to_coverage_is_the_first_crossing() -> None:
     assert time_to_coverage(t, c, 0.9) == 0.1
     assert time_to_coverage(t, c, 0.95) == 0.3
     assert math.isnan(time_to_coverage(t, c, 0.99))
+
+
+def test_coverage_grid_holds_finished_runs_at_their_end(tmp_path) -> None:
+    from analysis.figures import coverage_grid, plot_coverage
+
+    curves = pl.DataFrame(
+        {
+            "sim_time_s": [0.0, 1.0, 2.0, 0.0, 1.0],
+            "coverage": [0.0, 0.5, 1.0, 0.2, 0.6],
+            "env": ["e"] * 5,
+            "method": ["I_n"] * 5,
+            "seed": [0, 0, 0, 1, 1],
+        }
+    )
+    grid = coverage_grid(curves, step_s=1.0)
+    assert grid["t_s"].to_list() == [0.0, 1.0, 2.0]
+    assert np.allclose(grid["mean"].to_numpy(), [0.1, 0.55, 0.8])  # seed 1 stays at 0.6
+    assert (grid["n"] == 2).all()
+    out = plot_coverage(grid, tmp_path / "fig.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -95,3 +95,19 @@ def table_command(
 ) -> None:
     """Print the exploration-time table (Table II) of the logs under a folder."""
     print_table(runs)
+
+
+@app.command("curves")
+@handles_input_errors
+def curves_command(
+    runs: Annotated[Path, typer.Argument(help="Folder searched for run.mcap logs.")],
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("runs/coverage.png"),
+) -> None:
+    """Plot coverage against simulated time (Fig. 5): mean over seeds with a band."""
+    from analysis.figures import coverage_grid, plot_coverage
+    from analysis.runs import coverage_curves
+
+    logs = sorted(runs.rglob("run.mcap"))
+    if not logs:
+        raise InputError(f"no run.mcap logs under {runs}")
+    print(f"wrote {plot_coverage(coverage_grid(coverage_curves(logs)), out)}")
