@@ -45,7 +45,7 @@ class RobotConfig:
     angular_speed_radps: float = 1.0
     """Turning speed (in place)."""
     physics_substeps: int = 4
-    """pymunk steps per scan period."""
+    """pymunk steps per motion command (a command lasts at most one scan period)."""
 
     def __post_init__(self) -> None:
         _positive(self, "radius_m", "linear_speed_mps", "angular_speed_radps", "physics_substeps")
