@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from typing import Protocol
 
@@ -66,6 +67,7 @@ def rollout(
 ) -> Iterator[Record]:
     """Explore until nothing is left, the time cap, or ``should_stop()`` returns True."""
     wall0 = time.perf_counter()
+    stop = should_stop if should_stop is not None else lambda: False
     plan = plan if plan is not None else load_plan(config.env_path)
     env = ExplorationEnv(config, plan)
     metrics = metrics_for(config, with_prediction=predictor is not None)
@@ -85,12 +87,12 @@ def rollout(
     )
     spin = 2 * math.pi / turn_ticks
     for _ in range(turn_ticks):
-        if should_stop is not None and should_stop():
+        if stop():
             break
         env.tick(None, spin_rad=spin)
         yield _scan_record(env, step)
     while True:
-        if should_stop is not None and should_stop():
+        if stop():
             status = "interrupted"
             break
         if env.sim_time_s >= cap - 1e-9:
@@ -112,7 +114,7 @@ def rollout(
         )
         goal_cells = frontiers.cells_of(goal.frontier_index)
         watch = PathWatch(env, decision.waypoints_xy_m)
-        progress: list[tuple[float, float]] = []
+        progress: deque[tuple[float, float]] = deque(maxlen=_stuck_window(config) + 1)
         while True:
             env.tick(follower)
             yield _scan_record(env, step)
@@ -128,14 +130,14 @@ def rollout(
                 if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
                     env.attempts[goal_cells[:, 0], goal_cells[:, 1]] += 1
                 break
-            if env.sim_time_s >= cap - 1e-9 or (should_stop is not None and should_stop()):
+            if env.sim_time_s >= cap - 1e-9 or stop():
                 break
             if env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].all():
                 break
             if watch.blocked(env):
                 break
             progress.append((env.pose.x_m, env.pose.y_m))
-            if _stuck(progress, env.config.sensor.scan_period_s):
+            if _stuck(progress):
                 break
         step += 1
     yield RunSummary(
@@ -219,11 +221,21 @@ class PathWatch:
         )
         self.cells = polyline_cells(uv, g.shape)
         self.radius_cells = env.config.robot.radius_m / g.resolution_m
+        # Only obstacles within the radius of a path cell matter: inflate just the path's
+        # bounding box, padded by the radius, instead of the whole map at every tick.
+        pad = int(math.ceil(self.radius_cells)) + 1
+        lo = self.cells.min(axis=0) - pad if len(self.cells) else np.zeros(2, np.int64)
+        hi = self.cells.max(axis=0) + pad + 1 if len(self.cells) else np.zeros(2, np.int64)
+        lo = np.maximum(lo, 0)
+        self.window = (slice(int(lo[0]), int(hi[0])), slice(int(lo[1]), int(hi[1])))
+        self.local = self.cells - lo
         self.before = self._blocked(env)
 
     def _blocked(self, env: ExplorationEnv) -> np.ndarray:
-        inflated = inflate(env.map.occupied, self.radius_cells)
-        return inflated[self.cells[:, 0], self.cells[:, 1]]
+        m = env.map
+        occupied = m.observed[self.window] & (m.log_odds[self.window] > 0)
+        inflated = inflate(occupied, self.radius_cells)
+        return inflated[self.local[:, 0], self.local[:, 1]]
 
     def blocked(self, env: ExplorationEnv) -> bool:
         new = self._blocked(env) & ~self.before
@@ -235,12 +247,16 @@ class PathWatch:
         return bool((d > self.radius_cells + 1.0).any())
 
 
-def _stuck(progress: list[tuple[float, float]], period_s: float, window_s: float = 3.0) -> bool:
+def _stuck_window(config: RunConfig, window_s: float = 3.0) -> int:
+    """Ticks over which a robot with a path left must move at least 5 cm."""
+    return int(round(window_s / config.sensor.scan_period_s))
+
+
+def _stuck(progress: deque[tuple[float, float]]) -> bool:
     """No more than 5 cm of movement over the last few seconds while a path is left."""
-    n = int(round(window_s / period_s))
-    if len(progress) <= n:
+    if len(progress) < (progress.maxlen or 0):
         return False
-    (x0, y0), (x1, y1) = progress[-n - 1], progress[-1]
+    (x0, y0), (x1, y1) = progress[0], progress[-1]
     return math.hypot(x1 - x0, y1 - y0) < 0.05
 
 
