@@ -11,7 +11,6 @@ import typer
 from explog.app import app, handles_input_errors
 from explog.commands.run import build_config
 from explog.sweep import SweepJob, run_sweep
-from explorer.config import METHODS
 from explorer.errors import InputError
 
 
@@ -38,8 +37,6 @@ def sweep_jobs(
     jobs = []
     for env in envs:
         for method in methods:
-            if method not in METHODS:
-                raise InputError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
             for seed in seeds:
                 config = build_config(env, method, seed, score_all=score_all)
                 jobs.append(SweepJob(config, out / env.stem / method / f"seed{seed}"))
