@@ -171,7 +171,7 @@ def _sample_positions(
     (finite ``dist_cells``), and -- the paper's "viewpoints that can observe the frontier" --
     with a line of sight within sensor range to at least one cell of the frontier.
     """
-    cy_m, cx_m = _centroid_world(centroid_ij, geometry)
+    cx_m, cy_m = geometry.cell_center_m(centroid_ij[0], centroid_ij[1])
     n = pc.viewpoints_per_frontier
     # Both draws are made for the whole batch so the stream never depends on the map.
     radius = rng.uniform(pc.viewpoint_min_radius_m, pc.viewpoint_max_radius_m, n)
@@ -191,11 +191,6 @@ def _sample_positions(
         if sees_any(occupied, u, v, targets_ij, max_range_cells):
             out.append((float(px[k]), float(py[k])))
     return out
-
-
-def _centroid_world(centroid_ij: np.ndarray, geometry: GridGeometry) -> tuple[float, float]:
-    x, y = geometry.cell_center_m(centroid_ij[0], centroid_ij[1])
-    return y, x
 
 
 def _yaw_towards(
