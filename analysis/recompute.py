@@ -16,7 +16,7 @@ import polars as pl
 
 from explorer.config import RunConfig
 from explorer.metrics import BeamModel, evaluate_positions
-from explorer.prediction_map import decision_layers
+from explorer.metrics.prediction_map import decision_layers
 from recorder import LogData, read_log
 
 

@@ -14,12 +14,12 @@ import numpy as np
 
 from explorer.config import RunConfig
 from explorer.errors import InputError
-from explorer.floorplan import FloorPlan
-from explorer.mapping import OccupancyMap
-from explorer.planning import inflate
-from explorer.raster import GroundTruth, rasterize
+from explorer.mapping.occupancy import OccupancyMap
+from explorer.planning.paths import inflate
 from explorer.records import Pose2D
-from explorer.world import World, wrap_angle
+from explorer.world.floorplan import FloorPlan
+from explorer.world.physics import World, wrap_angle
+from explorer.world.raster import GroundTruth, rasterize
 
 STREAMS = ("start_pose", "sensor_noise", "viewpoints", "dropout")
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from explorer.grid import GridGeometry
+from explorer.mapping.grid import GridGeometry
 
 RECORD_SCHEMA_VERSION = "1.0"
 """major.minor of the record layout; a reader refuses an unknown major version."""

@@ -17,11 +17,10 @@ import numpy as np
 
 from explorer.config import METHODS, PREDICTION_METHODS, RunConfig
 from explorer.env import ExplorationEnv, PathFollower
-from explorer.floorplan import FloorPlan, load_plan
-from explorer.frontiers import detect_frontiers
-from explorer.planner import Decision, decide
-from explorer.planning import inflate, polyline_cells
-from explorer.prediction_map import decision_layers
+from explorer.metrics.prediction_map import decision_layers
+from explorer.planning.decision import Decision, decide
+from explorer.planning.frontiers import detect_frontiers
+from explorer.planning.paths import inflate, polyline_cells
 from explorer.records import (
     FrontierSet,
     PredictionSet,
@@ -30,6 +29,7 @@ from explorer.records import (
     ScanRecord,
     StepRecord,
 )
+from explorer.world.floorplan import FloorPlan, load_plan
 
 Record = RunStart | ScanRecord | StepRecord | RunSummary
 

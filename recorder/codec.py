@@ -17,7 +17,7 @@ from foxglove_schemas_protobuf.Grid_pb2 import Grid
 from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
 
 from explorer.errors import InputError
-from explorer.grid import GridGeometry
+from explorer.mapping.grid import GridGeometry
 from explorer.records import (
     FrontierSet,
     Goal,

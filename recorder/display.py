@@ -17,7 +17,7 @@ import numpy as np
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
-from explorer.grid import GridGeometry
+from explorer.mapping.grid import GridGeometry
 from explorer.records import StepRecord
 from recorder.codec import set_timestamp
 from recorder.topics import FRAME_ID

@@ -24,7 +24,7 @@ from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 
 from explorer.errors import InputError
-from explorer.grid import GridGeometry
+from explorer.mapping.grid import GridGeometry
 from explorer.records import (
     RECORD_SCHEMA_VERSION,
     PredictionSet,

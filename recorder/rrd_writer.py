@@ -34,8 +34,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from explorer.grid import GridGeometry
-from explorer.prediction_map import average_patches
+from explorer.mapping.grid import GridGeometry
+from explorer.metrics.prediction_map import average_patches
 from explorer.records import Pose2D, PredictionSet, RunStart, RunSummary, ScanRecord, StepRecord
 from recorder.codec import time_ns
 from recorder.display import PALETTE, display_metric, value_colors

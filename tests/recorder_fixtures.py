@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from explorer.config import METHODS, MappingConfig, RunConfig
-from explorer.grid import GridGeometry
+from explorer.mapping.grid import GridGeometry
 from explorer.records import (
     FrontierSet,
     Goal,

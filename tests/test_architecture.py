@@ -35,11 +35,19 @@ def test_explorer_imports_no_other_project_package() -> None:
         assert {_top(n) for n in names} & PROJECT <= {"explorer"}, path
 
 
-def test_torch_only_under_explorer_prediction() -> None:
+def test_torch_only_under_explorer_prediction_and_training() -> None:
     for pkg in ("explorer", "recorder", "analysis"):
         for path, names in _imports(pkg).items():
             if "torch" in {_top(n) for n in names}:
-                assert path.startswith("explorer/prediction/"), path
+                assert path.startswith(("explorer/prediction/", "explorer/training/")), path
+
+
+def test_prediction_runtime_imports_no_rollout_or_training() -> None:
+    banned = ("explorer.rollout", "explorer.env", "explorer.training", "explorer.planning")
+    for path, names in _imports("explorer").items():
+        if path.startswith("explorer/prediction/"):
+            for n in names:
+                assert not n.startswith(banned), (path, n)
 
 
 def test_mcap_and_rerun_only_in_recorder() -> None:
@@ -52,10 +60,10 @@ def test_mcap_and_rerun_only_in_recorder() -> None:
 def test_recorder_uses_only_explorer_record_types() -> None:
     allowed = {
         "explorer.records",
-        "explorer.grid",
+        "explorer.mapping.grid",
         "explorer.errors",
         "explorer.config",
-        "explorer.prediction_map",  # pure numpy: patches onto the grid, for display
+        "explorer.metrics.prediction_map",  # pure numpy: patches onto the grid, for display
     }
     for path, names in _imports("recorder").items():
         tops = {_top(n) for n in names}

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from explorer.errors import InputError
-from explorer.floorplan import REQUIRED_KEYS, load_plan, parse_plan, plan_to_json
+from explorer.world.floorplan import REQUIRED_KEYS, load_plan, parse_plan, plan_to_json
 
 DATA = Path(__file__).parent / "data"
 SMALL = DATA / "0004d52d1aeeb8ae6de39d6bd993e992.json"

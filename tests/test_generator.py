@@ -14,8 +14,8 @@ from explog.app import app
 from explog.commands import envs as _envs  # noqa: F401  (registers the sub-app)
 from explog.commands.envs import generate_env_file, preview_env_file
 from explorer.errors import InputError
-from explorer.floorplan import FloorPlan, load_plan, parse_plan
-from explorer.generator import (
+from explorer.world.floorplan import FloorPlan, load_plan, parse_plan
+from explorer.world.generator import (
     DOOR_MAX_UNITS,
     KINDS,
     UNIT_M,
@@ -25,7 +25,7 @@ from explorer.generator import (
     generate_plan_json,
     trace_boundary,
 )
-from explorer.raster import GroundTruth, rasterize
+from explorer.world.raster import GroundTruth, rasterize
 
 ENV_DIR = Path(__file__).parents[1] / "datasets" / "environments"
 ENV_SPECS = {1: (1001, "small"), 2: (1002, "corridor"), 3: (1003, "large"), 4: (1004, "nonrect")}

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from explorer.config import MappingConfig
-from explorer.grid import GridGeometry
-from explorer.mapping import OccupancyMap
-from explorer.raycast import beam_angles, traverse_py
+from explorer.mapping.grid import GridGeometry
+from explorer.mapping.occupancy import OccupancyMap
+from explorer.mapping.raycast import beam_angles, traverse_py
 
 
 def _brute_force_cells(u0: float, v0: float, yaw: float, max_t: float, shape) -> list:

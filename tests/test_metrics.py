@@ -20,7 +20,7 @@ from explorer.metrics import (
     variance_beam,
     volumetric_beam,
 )
-from explorer.metrics_reference import evaluate_positions_ref
+from explorer.metrics.reference import evaluate_positions_ref
 
 D_OCC = 0.7 / 0.3
 D_FREE = 0.4 / 0.6

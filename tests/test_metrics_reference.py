@@ -8,16 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from explog.commands.bench import SECTIONS, run_bench
-from explorer.benchmarks import (
+from explog.benchmarks.metrics import (
     _bench_state,
     format_metrics_bench,
     run_metrics_bench,
 )
+from explog.commands.bench import SECTIONS, run_bench
 from explorer.errors import InputError
+from explorer.mapping.raycast import max_cells, traverse
 from explorer.metrics import uniform_fsmi_beam
-from explorer.metrics_reference import cast_rays, f_ref, fsmi_beams_ref
-from explorer.raycast import max_cells, traverse
+from explorer.metrics.reference import cast_rays, f_ref, fsmi_beams_ref
 
 
 def test_reference_traversal_lists_the_cells_of_traverse() -> None:

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from explorer.frontiers import detect_frontiers
-from explorer.planning import astar, distance_field, inflate, sees_any, shortcut_path
+from explorer.planning.frontiers import detect_frontiers
+from explorer.planning.paths import astar, distance_field, inflate, sees_any, shortcut_path
 
 
 def test_frontier_cells_groups_and_min_size() -> None:

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from explorer.floorplan import load_plan
+from explorer.mapping.raycast import beam_angles, traverse_py
 from explorer.metrics import BeamModel, MapLayers, evaluate_positions
-from explorer.prediction_map import prediction_layers
-from explorer.raster import rasterize
-from explorer.raycast import beam_angles, traverse_py
+from explorer.metrics.prediction_map import prediction_layers
 from explorer.records import PredictionSet
+from explorer.world.floorplan import load_plan
+from explorer.world.raster import rasterize
 
 PLAN = Path(__file__).parent / "data" / "0004d52d1aeeb8ae6de39d6bd993e992.json"
 MODEL = BeamModel()

@@ -116,7 +116,7 @@ def test_dropout_generator_streams_differ_by_seed_and_step() -> None:
 
 
 def test_inference_benchmark_reports_fast_and_naive_times() -> None:
-    from explorer.prediction.benchmarks import inference_benchmark
+    from explorer.training.latency import inference_benchmark
 
     bench = inference_benchmark(predictor=Predictor(tiny_model(96)), n_frontiers=2, repeats=1)
     assert bench.fast_one_ms > 0 and bench.naive_batch_ms is not None

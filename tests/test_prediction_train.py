@@ -10,9 +10,11 @@ import pytest
 
 from explorer.errors import InputError
 from explorer.prediction import crops
-from explorer.prediction.builder import build_dataset
 from explorer.prediction.configs import ExperimentConfig, TrainConfig
-from explorer.prediction.dataset import (
+from explorer.prediction.weights import load_weights
+from explorer.records import FrontierSet, Pose2D, StepRecord, ViewpointSet
+from explorer.training.builder import build_dataset
+from explorer.training.dataset import (
     DatasetConfig,
     PlanSamples,
     load_split,
@@ -20,9 +22,7 @@ from explorer.prediction.dataset import (
     samples_from_steps,
     write_plan_file,
 )
-from explorer.prediction.train import train
-from explorer.prediction.weights import load_weights
-from explorer.records import FrontierSet, Pose2D, StepRecord, ViewpointSet
+from explorer.training.train import train
 from tests.prediction_helpers import tiny_config
 
 
@@ -81,7 +81,7 @@ def test_samples_from_steps_keeps_a_uniform_subset_with_the_right_crops() -> Non
 
 
 def _fake_plan(seed: int, split: str, config: DatasetConfig) -> dict:
-    from explorer.prediction.dataset import plan_file, plan_row
+    from explorer.training.dataset import plan_file, plan_row
 
     steps = _fake_steps(6, (70, 90), seed=seed)
     rng = np.random.default_rng(seed)
@@ -216,7 +216,7 @@ def test_training_reduces_the_loss(tmp_path: Path) -> None:
 
 
 def test_scores_from_hand_counted_confusion() -> None:
-    from explorer.prediction.evaluate import confusion
+    from explorer.training.evaluate import confusion
 
     pred = np.array([1, 1, 0, 0, 1, 0], bool)
     target = np.array([1, 0, 1, 0, 1, 0], bool)
@@ -231,8 +231,8 @@ def test_scores_from_hand_counted_confusion() -> None:
 
 
 def test_evaluate_model_on_a_tiny_split(tmp_path: Path) -> None:
-    from explorer.prediction.evaluate import PAPER_TABLE_I, evaluate_model
     from explorer.prediction.weights import save_weights
+    from explorer.training.evaluate import PAPER_TABLE_I, evaluate_model
     from tests.prediction_helpers import tiny_model
 
     ds = _dataset(tmp_path)
@@ -249,10 +249,10 @@ def test_evaluate_model_on_a_tiny_split(tmp_path: Path) -> None:
 def test_model_card_holds_the_measured_figures_and_sha256(tmp_path: Path) -> None:
     import hashlib
 
-    from explorer.prediction.benchmarks import inference_benchmark
-    from explorer.prediction.card import model_card
-    from explorer.prediction.evaluate import evaluate_model
+    from explorer.training.latency import inference_benchmark
     from explorer.prediction.infer import Predictor
+    from explorer.training.card import model_card
+    from explorer.training.evaluate import evaluate_model
 
     ds = _dataset(tmp_path)
     exp = ExperimentConfig(

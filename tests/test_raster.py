@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from explorer.errors import InputError
-from explorer.floorplan import FloorPlan, load_plan, parse_plan
-from explorer.grid import GridGeometry
-from explorer.raster import fill_polygon, mark_segments, rasterize
+from explorer.mapping.grid import GridGeometry
+from explorer.world.floorplan import FloorPlan, load_plan, parse_plan
+from explorer.world.raster import fill_polygon, mark_segments, rasterize
 
 DATA = Path(__file__).parent / "data"
 PLANS = [

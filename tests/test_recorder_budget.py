@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from recorder.benchmarks import format_logging_budget, logging_budget
+from explog.benchmarks.logging import format_logging_budget, logging_budget
 from tests.recorder_fixtures import make_run
 
 

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from explog.app import app
 from explog.commands import logs
 from explorer.errors import InputError
-from explorer.prediction_map import average_patches
+from explorer.metrics.prediction_map import average_patches
 from explorer.records import PredictionSet
 from recorder import RunWriter, read_log, replay_to_rrd
 from recorder.rrd_writer import occupancy_u8

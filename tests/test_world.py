@@ -9,7 +9,7 @@ import pytest
 
 from explorer.config import RobotConfig, SensorConfig
 from explorer.records import Pose2D
-from explorer.world import World
+from explorer.world.physics import World
 
 BOX = np.array([[0, 0, 4, 0], [4, 0, 4, 3], [4, 3, 0, 3], [0, 3, 0, 0]], np.float64)
 

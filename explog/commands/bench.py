@@ -28,7 +28,7 @@ class BenchSection:
 
 
 def _metrics_section() -> None:
-    from explorer.benchmarks import format_metrics_bench, run_metrics_bench
+    from explog.benchmarks.metrics import format_metrics_bench, run_metrics_bench
 
     print(format_metrics_bench(run_metrics_bench()))
 
@@ -36,10 +36,10 @@ def _metrics_section() -> None:
 def _logging_section() -> None:
     import dataclasses
 
+    from explog.benchmarks.logging import format_logging_budget, logging_budget
     from explorer.config import RunConfig
-    from explorer.floorplan import load_plan
     from explorer.rollout import rollout
-    from recorder.benchmarks import format_logging_budget, logging_budget
+    from explorer.world.floorplan import load_plan
 
     config = RunConfig(env_path="datasets/environments/env1.json", method="I_m", seed=0)
     plan = load_plan(config.env_path)
@@ -59,13 +59,13 @@ def _logging_section() -> None:
 
 
 def _prediction_section() -> None:
-    from explorer.prediction.benchmarks import inference_benchmark
+    from explorer.training.latency import inference_benchmark
 
     print("\n".join(inference_benchmark().lines()))
 
 
 def _step_section() -> None:
-    from explog.step_bench import step_breakdown
+    from explog.benchmarks.step import step_breakdown
     from explorer.config import RunConfig
 
     config = RunConfig(env_path="datasets/environments/env1.json", method="PI_m", seed=0)

@@ -15,9 +15,9 @@ import typer
 
 from explog.app import app, handles_input_errors
 from explorer.errors import InputError
-from explorer.floorplan import FloorPlan, load_plan, parse_plan, plan_to_json
-from explorer.generator import KINDS, generate_plan
-from explorer.raster import GroundTruth, rasterize
+from explorer.world.floorplan import FloorPlan, load_plan, parse_plan, plan_to_json
+from explorer.world.generator import KINDS, generate_plan
+from explorer.world.raster import GroundTruth, rasterize
 
 envs_app = typer.Typer(
     name="envs", help="Generate floor plans and render their previews.", no_args_is_help=True

@@ -41,8 +41,8 @@ def dataset_build(
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
 ) -> None:
     """Explore generated plans with I_n and store one crop pair per frontier and step."""
-    from explorer.prediction.builder import build_dataset
-    from explorer.prediction.dataset import DatasetConfig, read_manifest
+    from explorer.training.builder import build_dataset
+    from explorer.training.dataset import DatasetConfig, read_manifest
 
     _one_thread()
     config = DatasetConfig(
@@ -63,7 +63,7 @@ def dataset_info(
     out: Annotated[Path, typer.Option(help="Dataset directory.")] = Path("cache/dataset"),
 ) -> None:
     """Print the sample counts of each split."""
-    from explorer.prediction.dataset import read_manifest
+    from explorer.training.dataset import read_manifest
 
     manifest = read_manifest(out)
     plans = manifest["plans"]
@@ -89,7 +89,7 @@ def train_command(
     import dataclasses
 
     from explorer.prediction.configs import preset
-    from explorer.prediction.train import train
+    from explorer.training.train import train
 
     _one_thread()
     exp = preset(config)
@@ -136,11 +136,11 @@ def evaluate_model_command(
 
     import torch
 
-    from explorer.prediction.benchmarks import inference_benchmark
-    from explorer.prediction.card import model_card, table_json, write_model_card
-    from explorer.prediction.dataset import read_manifest
-    from explorer.prediction.evaluate import evaluate_model
     from explorer.prediction.weights import load_weights
+    from explorer.training.card import model_card, table_json, write_model_card
+    from explorer.training.dataset import read_manifest
+    from explorer.training.evaluate import evaluate_model
+    from explorer.training.latency import inference_benchmark
 
     _one_thread()
     torch.set_num_threads(threads)

@@ -100,8 +100,8 @@ def run_experiment(
     parallelism already comes from processes, write inline.
     """
     from explog.signals import stop_on_signals
-    from explorer.floorplan import load_plan
     from explorer.rollout import rollout
+    from explorer.world.floorplan import load_plan
     from recorder import BackgroundRunWriter, RunWriter
 
     with stop_on_signals() as stop:

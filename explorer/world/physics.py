@@ -14,7 +14,7 @@ import numpy as np
 import pymunk
 
 from explorer.config import RobotConfig, SensorConfig
-from explorer.raycast import beam_angles
+from explorer.mapping.raycast import beam_angles
 from explorer.records import Pose2D
 
 _WALLS = 0b01

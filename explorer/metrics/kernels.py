@@ -17,7 +17,7 @@ import math
 import numba as nb
 import numpy as np
 
-from explorer.raycast import traverse
+from explorer.mapping.raycast import traverse
 
 P_CLAMP = 1e-6
 """Probabilities entering FSMI are clamped to [P_CLAMP, 1 - P_CLAMP]."""

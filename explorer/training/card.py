@@ -2,7 +2,7 @@
 
 ``explog evaluate-model --card PATH`` writes it: the configuration and provenance come from
 the weights file's metadata, Table I and the latency from the evaluation just run, the
-fast/naive ratio from :func:`explorer.prediction.benchmarks.inference_benchmark`, and the
+fast/naive ratio from :func:`explorer.training.latency.inference_benchmark`, and the
 sha256 from the file's bytes.
 """
 
@@ -15,9 +15,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-from explorer.prediction.benchmarks import InferenceBench
+from explorer.training.latency import InferenceBench
 from explorer.prediction.configs import CPU_DEVIATIONS, PRESETS
-from explorer.prediction.evaluate import TableI
+from explorer.training.evaluate import TableI
 
 
 def sha256_of(path: str | Path) -> str:

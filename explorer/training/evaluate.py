@@ -110,8 +110,8 @@ def evaluate_model(
     from tqdm import tqdm
 
     from explorer.prediction import crops
-    from explorer.prediction.dataset import load_split
     from explorer.prediction.infer import Predictor, dropout_generator, mc_predict_fast
+    from explorer.training.dataset import load_split
 
     predictor = Predictor.load(weights_path, device=device)
     cfg = predictor.config
@@ -135,7 +135,7 @@ def evaluate_model(
         n_unknown += int(unk.sum())
     lat1 = lat8 = None
     if with_latency:
-        from explorer.prediction.benchmarks import inference_benchmark
+        from explorer.training.latency import inference_benchmark
 
         bench = inference_benchmark(predictor=predictor, n_samples=n_samples, with_naive=False)
         lat1, lat8 = bench.fast_one_ms, bench.fast_batch_ms

@@ -2,7 +2,7 @@
 
 Shared by mapping (scan integration) and the information metrics (beam casting), so that
 both visit exactly the same cells. Coordinates are continuous cell coordinates
-(see :mod:`explorer.grid`): u along columns, v along rows, one unit per cell.
+(see :mod:`explorer.mapping.grid`): u along columns, v along rows, one unit per cell.
 """
 
 from __future__ import annotations

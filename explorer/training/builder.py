@@ -15,7 +15,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any
 
-from explorer.prediction.dataset import (
+from explorer.training.dataset import (
     DatasetConfig,
     build_plan_samples,
     plan_file,

@@ -13,8 +13,8 @@ import numba as nb
 import numpy as np
 
 from explorer.config import MappingConfig
-from explorer.grid import GridGeometry
-from explorer.raycast import traverse
+from explorer.mapping.grid import GridGeometry
+from explorer.mapping.raycast import traverse
 
 
 @nb.njit(cache=True, nogil=True)

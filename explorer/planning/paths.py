@@ -14,7 +14,7 @@ import math
 import numba as nb
 import numpy as np
 
-from explorer.raycast import traverse
+from explorer.mapping.raycast import traverse
 
 SQRT2 = math.sqrt(2.0)
 

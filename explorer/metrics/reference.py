@@ -1,7 +1,7 @@
 """Plain numpy reference of :mod:`explorer.metrics`: the check and the benchmark baseline.
 
 No compilation and no reuse: every beam of every yaw is cast on its own, with a numpy
-re-statement of the exact grid traversal of :func:`explorer.raycast.traverse` (same
+re-statement of the exact grid traversal of :func:`explorer.mapping.raycast.traverse` (same
 arithmetic, same tie rule, so the same cells), vectorised over the beams of one position. FSMI
 follows SPEC section 5 literally: explicit windows over an extended C sequence, no prefix sums.
 Slow by design; only tests and ``explog bench`` call it.
@@ -14,8 +14,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from explorer.metrics import METRICS, BeamModel, MapLayers
-from explorer.raycast import beam_angles, max_cells
+from explorer.mapping.raycast import beam_angles, max_cells
+from explorer.metrics.scoring import METRICS, BeamModel, MapLayers
 
 P_CLAMP = 1e-6
 
@@ -29,7 +29,7 @@ def f_ref(delta: float, r: np.ndarray | float) -> np.ndarray:
 def cast_rays(
     u0: float, v0: float, angles_rad: np.ndarray, max_t: float, shape: tuple[int, int]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cells of each ray from (u0, v0), as :func:`explorer.raycast.traverse` lists them.
+    """Cells of each ray from (u0, v0), as :func:`explorer.mapping.raycast.traverse` lists them.
 
     Returns rows, cols: (R, L) int64 and counts: (R,) int64; ray r owns ``[:counts[r]]``,
     the sensor's own cell first.

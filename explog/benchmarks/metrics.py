@@ -3,11 +3,12 @@
 :func:`run_metrics_bench` scores every candidate viewpoint of one fixed mid-exploration state
 with I_v and with I_m (and all seven metrics in one pass, on a stand-in prediction), first with
 the compiled kernels of :mod:`explorer.metrics`, then with the numpy reference of
-:mod:`explorer.metrics_reference` in the same process on the same state; it refuses to report
+:mod:`explorer.metrics.reference` in the same process on the same state; it refuses to report
 a speed-up unless both give the same values.
 
-A *cell visit* is one cell listed by :func:`explorer.raycast.traverse` after the sensor's own
-cell, on a traced ray, summed over traced rays. Traversal always runs to full range (or the map
+A *cell visit* is one cell listed by :func:`explorer.mapping.raycast.traverse` after the
+sensor's own cell, on a traced ray, summed over traced rays. Traversal always runs to full range
+(or the map
 edge), also for beams that end early at an occupied cell, so visits measure the work done. The
 compiled path traces one circle of rays per position (360 for the default camera); casting
 every yaw's beams separately, as the reference does, visits twice as many cells.
@@ -32,7 +33,7 @@ from explorer.metrics import (
     MapLayers,
     evaluate_positions_counted,
 )
-from explorer.metrics_reference import evaluate_positions_ref
+from explorer.metrics.reference import evaluate_positions_ref
 
 
 @dataclass(frozen=True, eq=False)

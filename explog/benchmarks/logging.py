@@ -83,7 +83,7 @@ def logging_budget(
     rerun_import_s = 0.0
     if rrd and not background and "rerun" not in sys.modules:
         t0 = perf_counter()
-        import rerun  # noqa: F401
+        import recorder.rrd_writer  # noqa: F401  (imports rerun)
 
         rerun_import_s = perf_counter() - t0
     with tempfile.TemporaryDirectory(prefix="explog-bench-") as tmp:

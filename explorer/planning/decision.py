@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from explorer.config import PlannerConfig, RunConfig
-from explorer.grid import GridGeometry
+from explorer.mapping.grid import GridGeometry
 from explorer.metrics import BeamModel, MapLayers, evaluate_positions
-from explorer.planning import astar, distance_field, inflate, sees_any, shortcut_path
+from explorer.planning.paths import astar, distance_field, inflate, sees_any, shortcut_path
 from explorer.records import FrontierSet, Goal, Pose2D, ViewpointSet
 
 

@@ -4,7 +4,8 @@ Filling the polygon at cell centres alone loses walls: a HouseExpo interior wall
 about 0.1 m wide, so whether any cell centre falls inside it is luck, and the cells the wall
 edges pass through come out free (SPEC section 2). Here a cell is free only if its centre is
 inside the polygon AND no polygon edge passes through it; every cell an edge touches is
-occupied (an exact supercover traversal of each edge). Grid convention: :mod:`explorer.grid`.
+occupied (an exact supercover traversal of each edge).
+Grid convention: :mod:`explorer.mapping.grid`.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ import numba as nb
 import numpy as np
 
 from explorer.errors import InputError
-from explorer.floorplan import FloorPlan
-from explorer.grid import GridGeometry
+from explorer.mapping.grid import GridGeometry
+from explorer.world.floorplan import FloorPlan
 
 _MAX_CELLS = 200_000_000
 """Refuse grids larger than this (a resolution typo would otherwise exhaust memory)."""

@@ -30,11 +30,11 @@ import torch.nn.functional as F
 from explorer.errors import InputError
 from explorer.prediction import crops
 from explorer.prediction.configs import ExperimentConfig
-from explorer.prediction.dataset import SplitData, load_split, read_manifest
-from explorer.prediction.evaluate import Counts, confusion
 from explorer.prediction.infer import resolve_device
 from explorer.prediction.model import UNet, initialize
 from explorer.prediction.weights import save_weights
+from explorer.training.dataset import SplitData, load_split, read_manifest
+from explorer.training.evaluate import Counts, confusion
 
 
 @dataclass(frozen=True)

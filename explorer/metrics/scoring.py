@@ -5,12 +5,12 @@ decision step), :class:`BeamModel` the camera and FSMI constants, and :func:`eva
 scores every (position, yaw) viewpoint of a step in one compiled pass.
 
 Speed: beam k of yaw ``2*pi*j/n_yaws`` points at ``yaw - fov/2 + (k + 0.5) fov/n`` (see
-:func:`explorer.raycast.beam_angles`). When the full circle holds a whole number N of beam
+:func:`explorer.mapping.raycast.beam_angles`). When the full circle holds a whole number N of beam
 spacings and the yaw step is a whole number of them (the default camera: N = 360 rays at
 (m + 0.5) degrees, 45 per yaw), every yaw's beams are a window of one set of N rays: each ray
 is traced once per position and each yaw's value is a circular window sum of ray values.
 Otherwise each yaw's beams are cast on their own. Both paths trace with
-:func:`explorer.raycast.traverse`, the traversal that mapping uses.
+:func:`explorer.mapping.raycast.traverse`, the traversal that mapping uses.
 
 Beam semantics: cells are those listed by the traversal after the sensor's own cell, out to
 ``max_range_cells`` or the map edge. Volumetric-style beams (I_v, PI_v, PI_var1, PI_var2) end
@@ -28,9 +28,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from explorer import metrics_kernels as K
 from explorer.errors import InputError
-from explorer.raycast import beam_angles
+from explorer.mapping.raycast import beam_angles
+from explorer.metrics import kernels as K
 
 if TYPE_CHECKING:
     from explorer.config import MappingConfig, PlannerConfig, SensorConfig
@@ -313,7 +313,7 @@ def evaluate_positions(
     """Value of every viewpoint (position p, yaw j = 2*pi*j/n_yaws) under each metric.
 
     positions_uv: (P, 2) float64 continuous cell coordinates (u = column axis, v = row axis,
-    see :mod:`explorer.grid`). Returns metric -> (P, n_yaws) float64. PI_v, PI_var2 and PI_m
+    see :mod:`explorer.mapping.grid`). Returns metric -> (P, n_yaws) float64. PI_v, PI_var2 and PI_m
     need ``layers.pred_prob``, PI_var1 and PI_var2 ``layers.pred_var``; else ValueError.
     """
     return evaluate_positions_counted(layers, positions_uv, metrics, model).values

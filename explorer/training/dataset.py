@@ -167,10 +167,10 @@ def write_plan_file(path: Path, samples: PlanSamples, *, seed: int) -> None:
 def build_plan_samples(seed: int, split: str, config: DatasetConfig) -> dict[str, Any]:
     """Explore generated plan ``seed`` with I_n, write its plan file; return its manifest row."""
     from explorer.config import RunConfig
-    from explorer.floorplan import parse_plan
-    from explorer.generator import generate_plan_json
-    from explorer.raster import rasterize
     from explorer.rollout import rollout
+    from explorer.world.floorplan import parse_plan
+    from explorer.world.generator import generate_plan_json
+    from explorer.world.raster import rasterize
 
     t0 = time.perf_counter()
     plan = parse_plan(generate_plan_json(seed), source=f"generated plan {seed}")

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from explorer.errors import InputError
-from explorer.floorplan import plan_to_json
+from explorer.world.floorplan import plan_to_json
 
 UNIT_M = 0.05
 """Lattice step: every wall centre line and door edge lies on a multiple of this."""

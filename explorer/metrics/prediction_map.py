@@ -13,7 +13,7 @@ import dataclasses
 
 import numpy as np
 
-from explorer.metrics import MapLayers
+from explorer.metrics.scoring import MapLayers
 from explorer.records import PredictionSet
 
 

@@ -51,8 +51,8 @@ class StepBreakdown:
 
 def step_breakdown(config: RunConfig) -> StepBreakdown:
     from explog.commands.run import load_predictor
-    from explorer.floorplan import load_plan
     from explorer.rollout import rollout
+    from explorer.world.floorplan import load_plan
     from recorder import RunWriter
 
     plan = load_plan(config.env_path)
