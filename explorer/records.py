@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -152,11 +153,24 @@ class RunStart:
     record_schema_version: str = RECORD_SCHEMA_VERSION
 
 
+class RunStatus(StrEnum):
+    """How a run ended. A ``StrEnum``: it compares equal to, and is logged as, its value."""
+
+    FINISHED = "finished"
+    """No frontier is left that the robot could reach."""
+    CAPPED = "capped"
+    """The simulated-time cap was reached first."""
+    STALLED = "stalled"
+    """Frontiers remain that the planner could not serve (the summary says why)."""
+    INTERRUPTED = "interrupted"
+    """Stopped by a signal, or the writer closed without the rollout's summary."""
+
+
 @dataclass(frozen=True)
 class RunSummary:
     """Written last."""
 
-    status: str  # "finished", "capped" or "interrupted"
+    status: RunStatus
     exploration_time_s: float  # simulated
     coverage: float
     decision_steps: int

@@ -25,6 +25,7 @@ from explorer.records import (
     FrontierSet,
     PredictionSet,
     RunStart,
+    RunStatus,
     RunSummary,
     ScanRecord,
     StepRecord,
@@ -77,7 +78,7 @@ def rollout(
         config=config.to_dict(), plan_json=plan.source_text, geometry=env.geometry, metrics=metrics
     )
     cap = config.planner.time_cap_s
-    status = "finished"
+    status = RunStatus.FINISHED
     step = 0
     # Start: the footprint is already free; one full turn in place, scanning.
     env.scan()
@@ -93,10 +94,10 @@ def rollout(
         yield _scan_record(env, step)
     while True:
         if stop():
-            status = "interrupted"
+            status = RunStatus.INTERRUPTED
             break
         if env.sim_time_s >= cap - 1e-9:
-            status = "capped"
+            status = RunStatus.CAPPED
             break
         t_step = time.perf_counter()
         frontiers, decision, prediction, timings = _decide(env, config, metrics, predictor, step)
@@ -144,7 +145,7 @@ def rollout(
         status=status,
         exploration_time_s=env.sim_time_s,
         coverage=float(env.coverage),
-        decision_steps=step + (1 if status == "finished" else 0),
+        decision_steps=step + (1 if status is RunStatus.FINISHED else 0),
         path_length_m=env.path_length_m,
         wall_time_s=time.perf_counter() - wall0,
     )

@@ -23,6 +23,7 @@ from explorer.records import (
     Goal,
     Pose2D,
     PredictionSet,
+    RunStatus,
     RunSummary,
     ScanRecord,
     StepRecord,
@@ -257,7 +258,7 @@ def encode_status(summary: RunSummary) -> Any:
 
 def decode_status(msg: Any, wall_time_s: float) -> RunSummary:
     return RunSummary(
-        status=msg.status,
+        status=RunStatus(msg.status),
         exploration_time_s=msg.exploration_time_s,
         coverage=msg.coverage,
         decision_steps=msg.decision_steps,

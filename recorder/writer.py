@@ -25,7 +25,7 @@ from time import perf_counter
 from types import TracebackType
 
 from explorer.errors import InputError
-from explorer.records import Pose2D, RunStart, RunSummary, ScanRecord, StepRecord
+from explorer.records import Pose2D, RunStart, RunStatus, RunSummary, ScanRecord, StepRecord
 from recorder.mcap_writer import McapSink
 
 Record = RunStart | ScanRecord | StepRecord | RunSummary
@@ -164,7 +164,7 @@ class RunWriter:
         mcap_ok = rrd_ok = self._summary is not None
         if self._started and self._summary is None:
             interrupted = RunSummary(
-                status="interrupted",
+                status=RunStatus.INTERRUPTED,
                 exploration_time_s=float(self._sim_time_s),
                 coverage=float(self._coverage),
                 decision_steps=self._steps,

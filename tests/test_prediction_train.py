@@ -249,10 +249,10 @@ def test_evaluate_model_on_a_tiny_split(tmp_path: Path) -> None:
 def test_model_card_holds_the_measured_figures_and_sha256(tmp_path: Path) -> None:
     import hashlib
 
-    from explorer.training.latency import inference_benchmark
     from explorer.prediction.infer import Predictor
     from explorer.training.card import model_card
     from explorer.training.evaluate import evaluate_model
+    from explorer.training.latency import inference_benchmark
 
     ds = _dataset(tmp_path)
     exp = ExperimentConfig(

@@ -15,9 +15,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-from explorer.training.latency import InferenceBench
 from explorer.prediction.configs import CPU_DEVIATIONS, PRESETS
 from explorer.training.evaluate import TableI
+from explorer.training.latency import InferenceBench
 
 
 def sha256_of(path: str | Path) -> str:
