@@ -22,6 +22,38 @@ app = typer.Typer(
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+def version_line() -> str:
+    """``explog VERSION (commit COMMIT)``: the installed version and the source tree's commit."""
+    from importlib import metadata
+
+    from recorder.provenance import git_commit
+
+    try:
+        version = metadata.version("explog")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    return f"explog {version} (commit {git_commit() or 'unknown'})"
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        print(version_line())
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False,
+        "--version",
+        is_eager=True,
+        callback=_print_version,
+        help="Print the version and git commit, then exit.",
+    ),
+) -> None:
+    """Logging-centric reproducibility toolkit for information-driven robot exploration."""
+
+
 def fail(message: str) -> typer.Exit:
     """Print one line on stderr and return the exit to raise (code 2)."""
     print(f"explog: error: {message}", file=sys.stderr)

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from explorer.errors import InputError
+from explorer.paths import SHIPPED_WEIGHTS
 
 METHODS = ("I_n", "I_v", "I_m", "PI_v", "PI_var1", "PI_var2", "PI_m")
 PREDICTION_METHODS = ("PI_v", "PI_var1", "PI_var2", "PI_m")
@@ -191,8 +194,9 @@ class PlannerConfig:
 class PredictionConfig:
     """Neural map prediction used by the PI_* metrics."""
 
-    weights_path: str = "datasets/models/unet_cpu.safetensors"
-    """safetensors file of the shipped model (its card sits beside it)."""
+    weights_path: str = SHIPPED_WEIGHTS
+    """safetensors weights of the map predictor (default: the shipped model, found in the
+    project from any folder; its card sits beside it)."""
     n_samples: int = 10
     """n_s, MC-dropout passes per frontier."""
     device: str = "cpu"
@@ -238,18 +242,98 @@ class RunConfig:
         return dataclasses.asdict(self)
 
     @staticmethod
-    def from_dict(data: dict[str, Any]) -> RunConfig:
-        sub = {
-            "robot": RobotConfig,
-            "sensor": SensorConfig,
-            "mapping": MappingConfig,
-            "planner": PlannerConfig,
-            "prediction": PredictionConfig,
-        }
-        kwargs: dict[str, Any] = {}
-        for key, value in data.items():
-            if key in sub:
-                kwargs[key] = sub[key](**value)
-            else:
-                kwargs[key] = value
-        return RunConfig(**kwargs)
+    def from_dict(data: Mapping[str, Any], *, base: RunConfig | None = None) -> RunConfig:
+        """A RunConfig from a (possibly partial) nested dict, e.g. a TOML file or a log's.
+
+        Fields missing from ``data`` keep ``base``'s values (the defaults if None). An unknown
+        name, or a component given as a scalar, is an InputError naming it.
+        """
+        values: dict[str, Any] = {}
+
+        def walk(prefix: str, node: Mapping[str, Any]) -> None:
+            for key, value in node.items():
+                name = f"{prefix}{key}"
+                if isinstance(value, Mapping):
+                    walk(name + ".", value)
+                else:
+                    values[name] = value
+
+        walk("", data)
+        if base is None:
+            if "env_path" not in values:
+                raise InputError("the configuration names no env_path (the floor plan)")
+            base = RunConfig(env_path=str(values["env_path"]))
+        return with_values(base, values)
+
+
+def config_fields(cls: type = RunConfig, prefix: str = "") -> dict[str, type]:
+    """Every settable leaf field by dotted name (``planner.distance_weight_per_m``) -> type."""
+    hints = typing.get_type_hints(cls)
+    out: dict[str, type] = {}
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            out.update(config_fields(kind, f"{prefix}{f.name}."))  # type: ignore[arg-type]
+        else:
+            out[prefix + f.name] = kind
+    return out
+
+
+def with_values(config: RunConfig, values: Mapping[str, Any]) -> RunConfig:
+    """``config`` with fields replaced by dotted name; validation runs on the result.
+
+    An unknown name, or a value of the wrong type (an int for a float field is fine), is an
+    InputError that names it. Text is parsed by :func:`parse_field_value`.
+    """
+    known = config_fields()
+    unknown = [name for name in values if name not in known]
+    if unknown:
+        raise InputError(
+            f"unknown configuration field {unknown[0]!r}; fields are named like "
+            "planner.distance_weight_per_m (see explog run --help)"
+        )
+    top: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for name, value in values.items():
+        value = _typed(name, known[name], value)
+        head, _, rest = name.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            top[head] = value
+    for head, fields in nested.items():
+        top[head] = dataclasses.replace(getattr(config, head), **fields)
+    return dataclasses.replace(config, **top)
+
+
+def _typed(name: str, kind: type, value: Any) -> Any:
+    """``value`` as a ``kind`` (an int is a valid float); anything else is an InputError."""
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, kind) and not (kind is not bool and isinstance(value, bool)):
+        return value
+    raise InputError(f"{name} takes a {kind.__name__}, got {value!r}")
+
+
+def parse_field_value(name: str, text: str) -> Any:
+    """Text -> the value of the dotted field ``name`` (int, float, bool or str)."""
+    known = config_fields()
+    if name not in known:
+        raise InputError(
+            f"unknown configuration field {name!r}; fields are named like "
+            "planner.distance_weight_per_m (see explog run --help)"
+        )
+    kind = known[name]
+    try:
+        if kind is bool:
+            lowered = text.strip().lower()
+            if lowered not in ("true", "false", "1", "0"):
+                raise ValueError
+            return lowered in ("true", "1")
+        if kind is int:
+            return int(text)
+        if kind is float:
+            return float(text)
+    except ValueError:
+        raise InputError(f"{name} takes a {kind.__name__}, got {text!r}") from None
+    return text

@@ -15,7 +15,9 @@ import typer
 
 from explog.app import app, handles_input_errors
 
-DEFAULT_WEIGHTS = Path("datasets/models/unet_cpu.safetensors")
+from explorer.paths import SHIPPED_WEIGHTS, resolve_data_path
+
+DEFAULT_WEIGHTS = Path(SHIPPED_WEIGHTS)  # resolved in the project, from any folder
 
 dataset_app = typer.Typer(help="Build and inspect the map-prediction training data.")
 app.add_typer(dataset_app, name="dataset")
@@ -144,6 +146,7 @@ def evaluate_model_command(
 
     _one_thread()
     torch.set_num_threads(threads)
+    weights = resolve_data_path(weights)
     table = evaluate_model(
         weights,
         data,

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Any
 
 import typer
 
 from explog.app import app, handles_input_errors
-from explorer.config import METHODS, RunConfig
-from explorer.errors import InputError
+from explorer.config import RunConfig, with_values
+from explorer.paths import resolve_data_path
 from explorer.records import RunSummary, StepRecord
 
 
@@ -29,58 +28,35 @@ class RunResult:
 
 def build_config(
     env: Path,
-    method: str,
-    seed: int,
+    method: str = "I_m",
+    seed: int = 0,
     *,
     score_all: bool = False,
-    max_range_m: float | None = None,
-    resolution_m: float | None = None,
-    time_cap_s: float | None = None,
     weights: Path | None = None,
-    device: str | None = None,
+    **values: Any,
 ) -> RunConfig:
-    """A RunConfig from CLI values; validation errors are InputError."""
-    if not env.is_file():
-        raise InputError(f"floor plan not found: {env}")
+    """A RunConfig for a plan (for code and tests; the CLI parses into RunConfig directly).
+
+    ``values`` are further fields by dotted name with dots as ``__``
+    (``planner__time_cap_s=60``). Validation errors are InputError.
+    """
+    fields = {name.replace("__", "."): value for name, value in values.items()}
+    if weights is not None:
+        fields["prediction.weights_path"] = str(weights)
     config = RunConfig(env_path=str(env), method=method, seed=seed, score_all=score_all)
-    if max_range_m is not None:
-        config = dataclasses.replace(
-            config, sensor=dataclasses.replace(config.sensor, max_range_m=max_range_m)
-        )
-    if resolution_m is not None:
-        config = dataclasses.replace(
-            config, mapping=dataclasses.replace(config.mapping, resolution_m=resolution_m)
-        )
-    if time_cap_s is not None:
-        config = dataclasses.replace(
-            config, planner=dataclasses.replace(config.planner, time_cap_s=time_cap_s)
-        )
-    if weights is not None or device is not None:
-        pred = config.prediction
-        config = dataclasses.replace(
-            config,
-            prediction=dataclasses.replace(
-                pred,
-                weights_path=str(weights) if weights is not None else pred.weights_path,
-                device=device or pred.device,
-            ),
-        )
-    return config
+    return with_values(config, fields)
 
 
 def load_predictor(config: RunConfig):  # type: ignore[no-untyped-def]
-    """The shipped prediction model, when the run needs it (torch is imported only then)."""
+    """The prediction model, when the run needs it (torch is imported only then)."""
     if not config.uses_prediction:
         return None
     import torch
 
     from explorer.prediction.infer import Predictor
 
-    torch.set_num_threads(1)  # SPEC 9: one compute thread per run; sweeps use processes
-    weights = Path(config.prediction.weights_path)
-    if not weights.is_absolute() and not weights.exists():
-        # The default names the shipped file relative to the repository root.
-        weights = Path(__file__).resolve().parents[2] / weights
+    torch.set_num_threads(1)  # docs/method.md section 9: one compute thread per run
+    weights = resolve_data_path(config.prediction.weights_path)
     return Predictor.load(weights, device=config.prediction.device)
 
 
@@ -156,43 +132,29 @@ def format_summary(result: RunResult) -> str:
     return "\n".join(lines)
 
 
-@app.command("run")
+@app.command(
+    "run",
+    context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+    add_help_option=False,
+)
 @handles_input_errors
-def run_command(
-    env: Annotated[Path, typer.Option(help="HouseExpo-format floor plan (JSON).")],
-    out: Annotated[Path, typer.Option(help="Output folder for NAME.mcap and NAME.rrd.")],
-    method: Annotated[str, typer.Option(help=f"Information metric: {', '.join(METHODS)}.")] = "I_m",
-    seed: Annotated[int, typer.Option(help="Run seed (start pose, noise, sampling).")] = 0,
-    score_all: Annotated[
-        bool, typer.Option(help="Score every viewpoint with every metric the run can compute.")
-    ] = False,
-    rrd: Annotated[bool, typer.Option(help="Also write a Rerun recording.")] = True,
-    name: Annotated[str, typer.Option(help="File stem of the log and the recording.")] = "run",
-    overwrite: Annotated[bool, typer.Option(help="Replace a run already in --out.")] = False,
-    max_range_m: Annotated[float | None, typer.Option(help="Sensor range (default 5 m).")] = None,
-    resolution_m: Annotated[float | None, typer.Option(help="Map cell size (0.1 m).")] = None,
-    time_cap_s: Annotated[float | None, typer.Option(help="Simulated-time cap (1200 s).")] = None,
-    weights: Annotated[Path | None, typer.Option(help="Prediction model weights.")] = None,
-    device: Annotated[str | None, typer.Option(help="torch device: cpu, cuda or auto.")] = None,
-    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
-) -> None:
-    """Explore one floor plan to the end and print the summary."""
-    config = build_config(
-        env,
-        method,
-        seed,
-        score_all=score_all,
-        max_range_m=max_range_m,
-        resolution_m=resolution_m,
-        time_cap_s=time_cap_s,
-        weights=weights,
-        device=device,
-    )
+def run_command(ctx: typer.Context) -> None:
+    """Explore one floor plan to the end and print the summary (every RunConfig field is an
+    option: explog run --help)."""
+    from explog.runargs import parse_run_args
+
+    args = parse_run_args(list(ctx.args))
     from explog.signals import Interrupted
 
+    out, name = args.out, args.name
     try:
         result = run_experiment(
-            config, out, name=name, rrd=rrd, overwrite=overwrite, progress=progress
+            args.config,
+            out,
+            name=name,
+            rrd=args.rrd,
+            overwrite=args.overwrite,
+            progress=args.progress,
         )
     except Interrupted:  # a second signal: the log was still closed, as interrupted
         print(f"explog: interrupted; {out / (name + '.mcap')} closed", file=sys.stderr)

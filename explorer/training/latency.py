@@ -15,9 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from explorer.paths import SHIPPED_WEIGHTS, shipped
 from explorer.prediction.infer import Predictor
-
-DEFAULT_WEIGHTS = "datasets/models/unet_cpu.safetensors"
 """The shipped weights (relative to the repository root), used when none are given."""
 
 
@@ -73,8 +72,8 @@ def _default_predictor(weights_path: str | Path | None, device: str) -> tuple[Pr
     from explorer.prediction.configs import CPU
     from explorer.prediction.model import UNet, initialize
 
-    if weights_path is None and Path(DEFAULT_WEIGHTS).is_file():
-        weights_path = DEFAULT_WEIGHTS
+    if weights_path is None and shipped(SHIPPED_WEIGHTS).is_file():
+        weights_path = shipped(SHIPPED_WEIGHTS)
     if weights_path is not None:
         return Predictor.load(weights_path, device=device), str(weights_path)
     # Timing does not depend on the weights' values: seeded random cpu-config weights.

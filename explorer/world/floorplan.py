@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from explorer.errors import InputError
+from explorer.paths import resolve_data_path
 
 REQUIRED_KEYS = ("verts", "id", "room_category", "room_num", "bbox")
 """Top-level keys of a HouseExpo plan, in the order the dataset writes them."""
@@ -238,8 +239,11 @@ def parse_plan(text: str, *, source: str = "<string>") -> FloorPlan:
 
 
 def load_plan(path: str | Path) -> FloorPlan:
-    """Read and validate a HouseExpo JSON file. A missing or unreadable file is an InputError."""
-    p = Path(path)
+    """Read and validate a HouseExpo JSON file. A missing or unreadable file is an InputError.
+
+    A relative path that does not exist from the current folder is looked up in the project
+    (the shipped ``datasets/environments/...`` plans; see :mod:`explorer.paths`)."""
+    p = resolve_data_path(path)
     if not p.exists():
         raise InputError(f"floor plan {p} not found; pass the path of a HouseExpo JSON file")
     if not p.is_file():
