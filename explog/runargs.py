@@ -66,7 +66,6 @@ class RunArgs:
     """Show a progress bar."""
 
 
-
 def expand_aliases(argv: list[str]) -> list[str]:
     """Replace the short flags (also in ``--flag=value`` form) by their dotted options."""
     out = []

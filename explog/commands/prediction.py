@@ -14,7 +14,6 @@ from typing import Annotated
 import typer
 
 from explog.app import app, handles_input_errors
-
 from explorer.paths import SHIPPED_WEIGHTS, resolve_data_path
 
 DEFAULT_WEIGHTS = Path(SHIPPED_WEIGHTS)  # resolved in the project, from any folder

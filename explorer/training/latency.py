@@ -17,7 +17,6 @@ import numpy as np
 
 from explorer.paths import SHIPPED_WEIGHTS, shipped
 from explorer.prediction.infer import Predictor
-"""The shipped weights (relative to the repository root), used when none are given."""
 
 
 @dataclass(frozen=True)
