@@ -1,80 +1,191 @@
-"""Table II of the paper from run rows: exploration time mean (std) per environment x method."""
+"""Tables as text: one :class:`TextTable` rendered to Markdown and LaTeX, data to CSV.
+
+Table II (:func:`table2`) has one row per environment and one column per method; a cell is
+``mean (std) k/n``: exploration time in simulated seconds, sample std, k of the n counted
+trials finished; a dagger marks a cell where some trial hit the time cap or stalled (counted
+at its end time). The lowest mean per environment is bold, only among cells whose trials all
+finished.
+"""
 
 from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import polars as pl
 
 from explorer.config import METHODS
+from explorer.registry import display_name
+
+DAGGER = "\u2020"
+TABLE2_CAPTION = (
+    "Exploration time [simulated s]: mean (sample std, ddof = 1) over counted trials; "
+    f"k/n = trials finished / trials counted; {DAGGER} = some trials hit the time cap or "
+    "stalled and count at their end time; bold = lowest mean per environment among cells "
+    "whose trials all finished. Interrupted, truncated and unreadable runs are excluded."
+)
 
 
-def exploration_table(runs: pl.DataFrame) -> pl.DataFrame:
-    """Aggregate runs by (env, method): n, finished, time mean/std, coverage, t90/t95, path."""
-    return (
-        runs.group_by("env", "method")
-        .agg(
-            pl.len().alias("n"),
-            (pl.col("status") == "finished").sum().alias("finished"),
-            pl.col("exploration_time_s").mean().alias("time_mean_s"),
-            pl.col("exploration_time_s").std().alias("time_std_s"),
-            pl.col("coverage").min().alias("coverage_min"),
-            pl.col("coverage").mean().alias("coverage_mean"),
-            pl.col("time_to_90_s").mean().alias("t90_mean_s"),
-            pl.col("time_to_95_s").mean().alias("t95_mean_s"),
-            pl.col("path_length_m").mean().alias("path_mean_m"),
-        )
-        .with_columns(
-            pl.col("method")
-            .replace_strict({m: i for i, m in enumerate(METHODS)}, default=len(METHODS))
-            .alias("_order")
-        )
-        .sort("env", "_order")
-        .drop("_order")
+@dataclass(frozen=True)
+class TextTable:
+    """Header and string cells; ``bold`` holds (row, column) of emphasised cells."""
+
+    header: Sequence[str]
+    rows: Sequence[Sequence[str]]
+    caption: str = ""
+    bold: frozenset[tuple[int, int]] = field(default_factory=frozenset)
+    latex_header: Sequence[str] | None = None  # e.g. the paper's notation for methods
+
+    def markdown(self) -> str:
+        lines = [
+            "| " + " | ".join(self.header) + " |",
+            "|" + "---|" * len(self.header),
+        ]
+        for r, row in enumerate(self.rows):
+            cells = [f"**{c}**" if (r, k) in self.bold else c for k, c in enumerate(row)]
+            lines.append("| " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+    def latex(self) -> str:
+        header = self.latex_header or [latex_escape(h) for h in self.header]
+        lines = [
+            "\\begin{table}[t]",
+            "\\centering",
+            f"\\caption{{{latex_escape(self.caption)}}}" if self.caption else "",
+            "\\begin{tabular}{l" + "r" * (len(self.header) - 1) + "}",
+            "\\hline",
+            " & ".join(header) + " \\\\",
+            "\\hline",
+        ]
+        for r, row in enumerate(self.rows):
+            cells = [latex_escape(c) for c in row]
+            cells = [f"\\textbf{{{c}}}" if (r, k) in self.bold else c for k, c in enumerate(cells)]
+            lines.append(" & ".join(cells) + " \\\\")
+        lines += ["\\hline", "\\end{tabular}", "\\end{table}"]
+        return "\n".join(line for line in lines if line) + "\n"
+
+
+def latex_escape(text: str) -> str:
+    out = text
+    for a, b in (
+        ("\\", "\\textbackslash{}"),
+        ("&", "\\&"),
+        ("%", "\\%"),
+        ("#", "\\#"),
+        ("_", "\\_"),
+        ("$", "\\$"),
+        (DAGGER, "$^\\dagger$"),
+    ):
+        out = out.replace(a, b)
+    return out
+
+
+def methods_in(frame: pl.DataFrame, column: str = "method") -> list[str]:
+    """The methods present, in the paper's order, unknown ones after (sorted)."""
+    present = set(frame[column]) if len(frame) else set()
+    return [m for m in METHODS if m in present] + sorted(present - set(METHODS))
+
+
+def fmt(value: float | None, spec: str = ".1f") -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return format(value, spec)
+
+
+def table2(table: pl.DataFrame) -> TextTable:
+    """Table II from :func:`analysis.aggregate.exploration_table`."""
+    methods = methods_in(table)
+    rows, bold = [], set()
+    for r, env in enumerate(sorted(set(table["env"]))):
+        sub = table.filter(pl.col("env") == env)
+        cells = [env]
+        for k, m in enumerate(methods, start=1):
+            hit = sub.filter(pl.col("method") == m)
+            if hit.is_empty():
+                cells.append("-")
+                continue
+            row = hit.row(0, named=True)
+            mark = "" if row["all_finished"] else DAGGER
+            cells.append(
+                f"{fmt(row['time_mean_s'])} ({fmt(row['time_std_s'])}) "
+                f"{row['finished']}/{row['n']}{mark}"
+            )
+            if row["best"]:
+                bold.add((r, k))
+        rows.append(cells)
+    return TextTable(
+        header=["env", *methods],
+        rows=rows,
+        caption=TABLE2_CAPTION,
+        bold=frozenset(bold),
+        latex_header=["env", *(display_name(m) for m in methods)],
     )
 
 
-def format_markdown(table: pl.DataFrame) -> str:
-    """Markdown: one row per env, one column per method, "mean (std)"; best mean in bold."""
-    methods = [m for m in METHODS if m in set(table["method"])]
-    lines = [
-        "| env | " + " | ".join(methods) + " |",
-        "|---|" + "---|" * len(methods),
-    ]
-    for env in sorted(set(table["env"])):
-        sub = table.filter(pl.col("env") == env)
-        best = sub["time_mean_s"].min()
-        cells = []
-        for m in methods:
-            row = sub.filter(pl.col("method") == m)
-            if row.is_empty():
-                cells.append("-")
-                continue
-            mean = float(row["time_mean_s"][0])
-            std = row["time_std_s"][0]
-            text = f"{mean:.1f} ({float(std):.1f})" if std is not None else f"{mean:.1f}"
-            cells.append(f"**{text}**" if mean == best else text)
-        lines.append(f"| {env} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+DETAIL_COLUMNS = (
+    ("env", "{}"),
+    ("method", "{}"),
+    ("n", "{}"),
+    ("finished", "{}"),
+    ("capped", "{}"),
+    ("stalled", "{}"),
+    ("time_mean_s", ".1f"),
+    ("time_std_s", ".1f"),
+    ("coverage_mean", ".4f"),
+    ("coverage_min", ".4f"),
+    ("t90_mean_s", ".1f"),
+    ("t95_mean_s", ".1f"),
+    ("path_mean_m", ".1f"),
+)
 
 
-def format_details(table: pl.DataFrame) -> str:
-    """Markdown: every aggregate column, one row per (env, method)."""
-    cols = [
-        ("env", "{}"),
-        ("method", "{}"),
-        ("n", "{}"),
-        ("finished", "{}"),
-        ("time_mean_s", "{:.1f}"),
-        ("time_std_s", "{:.1f}"),
-        ("coverage_min", "{:.4f}"),
-        ("t90_mean_s", "{:.1f}"),
-        ("t95_mean_s", "{:.1f}"),
-        ("path_mean_m", "{:.1f}"),
-    ]
-    lines = ["| " + " | ".join(c for c, _ in cols) + " |", "|" + "---|" * len(cols)]
+def details(table: pl.DataFrame) -> TextTable:
+    """Every aggregate column, one row per (env, method)."""
+    rows = []
     for row in table.iter_rows(named=True):
-        cells = []
-        for c, fmt in cols:
-            v = row[c]
-            cells.append("-" if v is None else fmt.format(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        rows.append(
+            [str(row[c]) if spec == "{}" else fmt(row[c], spec) for c, spec in DETAIL_COLUMNS]
+        )
+    return TextTable(
+        header=[c for c, _ in DETAIL_COLUMNS],
+        rows=rows,
+        caption="Per environment and method: counted trials by status, exploration time "
+        "(sample std), final coverage, mean times to 90% and 95% coverage, path length.",
+    )
+
+
+def csv_ready(frame: pl.DataFrame) -> pl.DataFrame:
+    """List columns joined with spaces, so that the frame writes as CSV."""
+    return frame.with_columns(
+        pl.col(c).cast(pl.List(pl.String)).list.join(" ")
+        for c, dtype in frame.schema.items()
+        if isinstance(dtype, pl.List)
+    )
+
+
+def write_atomic(path: Path, text: str | bytes) -> Path:
+    """Write ``path`` through a temporary sibling, so a final name is never half-written."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".partial")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(text.encode() if isinstance(text, str) else text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def write_table(text: TextTable, data: pl.DataFrame, stem: Path) -> list[Path]:
+    """``stem.md`` (caption + Markdown), ``stem.tex`` and ``stem.csv`` (the data behind it)."""
+    md = (f"{text.caption}\n\n" if text.caption else "") + text.markdown() + "\n"
+    return [
+        write_atomic(stem.with_suffix(".md"), md),
+        write_atomic(stem.with_suffix(".tex"), text.latex()),
+        write_atomic(stem.with_suffix(".csv"), csv_ready(data).write_csv()),
+    ]

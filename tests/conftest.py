@@ -17,3 +17,9 @@ DATA = Path(__file__).parent / "data"
 def two_rooms_path() -> Path:
     """A 4 m x 3 m plan: two rooms split by a thin wall with a 1.2 m opening."""
     return DATA / "two_rooms.json"
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _analysis_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Analysis caches go to a temporary folder, never the user's cache directory."""
+    os.environ["EXPLOG_CACHE_DIR"] = str(tmp_path_factory.mktemp("explog-cache"))

@@ -129,7 +129,9 @@ def test_sweep_skips_finished_runs(two_rooms_path: Path, tmp_path: Path) -> None
     assert result.exit_code == 0 and "| two_rooms |" in result.output
     (jobs[0].out_dir / "run.mcap").write_bytes(b"changed")
     assert not is_done(jobs[0])
-    assert runner.invoke(app, ["table", str(tmp_path)]).exit_code == 2  # a foreign log
+    result = runner.invoke(app, ["table", str(tmp_path)])  # an unreadable log: skipped, named
+    assert result.exit_code == 0 and "| two_rooms |" in result.output
+    assert f"skipped {jobs[0].out_dir / 'run.mcap'}" in result.output
 
 
 def test_parse_seeds() -> None:

@@ -1,4 +1,4 @@
-"""``explog sweep`` (many runs, resumable) and ``explog table`` (Table II from logs)."""
+"""``explog sweep``: many runs, resumable, then Table II of what is there."""
 
 from __future__ import annotations
 
@@ -44,17 +44,9 @@ def sweep_jobs(
 
 
 def print_table(out: Path) -> None:
-    from analysis.runs import load_runs
-    from analysis.tables import exploration_table, format_details, format_markdown
+    from explog.commands.analyze import print_table as table
 
-    logs = sorted(out.rglob("run.mcap"))
-    if not logs:
-        raise InputError(f"no run.mcap logs under {out}")
-    table = exploration_table(load_runs(logs))
-    print("exploration time, simulated s: mean (std); best per env in bold")
-    print(format_markdown(table))
-    print()
-    print(format_details(table))
+    table(out)
 
 
 @app.command("sweep")
@@ -83,28 +75,3 @@ def sweep_command(
     ran = run_sweep(jobs, workers=workers, on_done=report)
     print(f"{len(ran)} runs done now, {len(jobs) - len(ran)} already done", file=sys.stderr)
     print_table(out)
-
-
-@app.command("table")
-@handles_input_errors
-def table_command(
-    runs: Annotated[Path, typer.Argument(help="Folder searched for run.mcap logs.")],
-) -> None:
-    """Print the exploration-time table (Table II) of the logs under a folder."""
-    print_table(runs)
-
-
-@app.command("curves")
-@handles_input_errors
-def curves_command(
-    runs: Annotated[Path, typer.Argument(help="Folder searched for run.mcap logs.")],
-    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("runs/coverage.png"),
-) -> None:
-    """Plot coverage against simulated time (Fig. 5): mean over seeds with a band."""
-    from analysis.figures import coverage_grid, plot_coverage
-    from analysis.runs import coverage_curves
-
-    logs = sorted(runs.rglob("run.mcap"))
-    if not logs:
-        raise InputError(f"no run.mcap logs under {runs}")
-    print(f"wrote {plot_coverage(coverage_grid(coverage_curves(logs)), out)}")

@@ -1,0 +1,85 @@
+"""``explog analyze`` (the full report), ``explog table`` (Table II) and ``explog curves``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from explog.app import app, handles_input_errors
+from explorer.errors import InputError
+
+
+def print_table(runs: Path, *, allow_mixed: bool = False) -> None:
+    """Table II and its details on stdout; what was excluded (and warnings) on stderr."""
+    from analysis import find_logs, load_runs
+    from analysis.aggregate import exploration_table, select_runs
+    from analysis.tables import details, table2
+
+    if not find_logs(runs):
+        raise InputError(f"no .mcap logs under {runs}")
+    selection = select_runs(load_runs(runs), allow_mixed=allow_mixed)
+    for line in selection.warnings:
+        print(f"explog: warning: {line}", file=sys.stderr)
+    for row in selection.excluded.iter_rows(named=True):
+        print(f"explog: excluded {row['log']}: {row['reason']}", file=sys.stderr)
+    if selection.counted.is_empty():
+        raise InputError(f"no run under {runs} ran to its end; nothing to tabulate")
+    table = exploration_table(selection.counted)
+    text = table2(table)
+    print(text.caption)
+    print(text.markdown())
+    print()
+    print(details(table).markdown())
+
+
+@app.command("table")
+@handles_input_errors
+def table_command(
+    runs: Annotated[Path, typer.Argument(help="Folder searched (recursively) for .mcap logs.")],
+    allow_mixed: Annotated[
+        bool, typer.Option(help="Pool runs of different code versions, weights or setups.")
+    ] = False,
+) -> None:
+    """Print the exploration-time table (Table II) of the logs under a folder."""
+    print_table(runs, allow_mixed=allow_mixed)
+
+
+@app.command("curves")
+@handles_input_errors
+def curves_command(
+    runs: Annotated[Path, typer.Argument(help="Folder searched (recursively) for .mcap logs.")],
+    out: Annotated[
+        Path, typer.Option(help="Figure to write: .png, .svg or .pdf (format by suffix).")
+    ] = Path("runs/coverage.png"),
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing figure.")] = False,
+    allow_mixed: Annotated[
+        bool, typer.Option(help="Pool runs of different code versions, weights or setups.")
+    ] = False,
+) -> None:
+    """Plot coverage against simulated time (Fig. 5): mean over trials, +- 1 sample std band."""
+    from analysis import find_logs, load_frames
+    from analysis.aggregate import select_runs
+    from analysis.figures import (
+        check_figure_path,
+        coverage_curves,
+        coverage_grid,
+        plot_coverage,
+        save_figure,
+    )
+
+    check_figure_path(out, overwrite=overwrite)
+    if not find_logs(runs):
+        raise InputError(f"no .mcap logs under {runs}")
+    frames = load_frames(runs, ["runs", "coverage"])
+    selection = select_runs(frames.runs, allow_mixed=allow_mixed)
+    for line in selection.warnings:
+        print(f"explog: warning: {line}", file=sys.stderr)
+    for row in selection.excluded.iter_rows(named=True):
+        print(f"explog: excluded {row['log']}: {row['reason']}", file=sys.stderr)
+    if selection.counted.is_empty():
+        raise InputError(f"no run under {runs} ran to its end; nothing to plot")
+    fig = plot_coverage(coverage_grid(coverage_curves(frames, selection.counted)))
+    print(f"wrote {save_figure(fig, out, overwrite=overwrite)}")

@@ -1,0 +1,115 @@
+"""The public loaders: schemas, recursive discovery, the content-keyed cache, bad logs."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+
+import analysis
+from analysis import loading
+from explorer.errors import InputError
+
+REFERENCE = Path(__file__).resolve().parents[1] / "datasets" / "reference_logs"
+ALL = REFERENCE / "two_rooms_PI_m_s0_all.mcap"
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory: pytest.TempPathFactory) -> analysis.Frames:
+    cache = tmp_path_factory.mktemp("cache")
+    return analysis.load_frames(REFERENCE, cache_dir=cache)
+
+
+def test_loaders_find_every_mcap_recursively_with_their_schemas(frames, tmp_path) -> None:
+    assert frames.runs.schema == pl.Schema(analysis.RUN_SCHEMA)
+    assert frames.steps.schema == pl.Schema(analysis.STEP_SCHEMA)
+    assert frames.viewpoints.schema == pl.Schema(analysis.VIEWPOINT_SCHEMA)
+    assert frames.coverage.schema == pl.Schema(analysis.COVERAGE_SCHEMA)
+    assert sorted(frames.runs["env"]) == ["env1", "two_rooms"]
+    assert set(frames.runs["status"]) == {"finished"}
+    nested = tmp_path / "a" / "b"
+    nested.mkdir(parents=True)
+    shutil.copy(ALL, nested / "x.mcap")
+    assert analysis.find_logs(tmp_path) == [nested / "x.mcap"]
+
+
+def test_steps_and_coverage_follow_the_log(frames) -> None:
+    from recorder import read_log
+
+    log = read_log(ALL)
+    steps = frames.steps.filter(pl.col("log") == str(ALL))
+    assert steps["step"].to_list() == [s.step for s in log.steps]
+    assert steps["previous_goal_end"][0] == "start"
+    assert set(steps["previous_goal_end"][1:]) <= {
+        "reached",
+        "frontier_observed",
+        "stuck",
+        "blocked",
+    }
+    final = steps.row(-1, named=True)
+    assert final["goal_frontier"] is None and log.steps[-1].goal is None
+    assert steps["utility"][0] == log.steps[0].goal.utility
+    assert (steps["step_s"].drop_nulls() > 0).all()
+    cov = frames.coverage.filter(pl.col("log") == str(ALL))
+    assert len(cov) == len(log.scans)
+    assert (np.diff(cov["coverage"].to_numpy()) >= 0).all()
+
+
+def test_viewpoints_reproduce_the_runs_own_choice(frames) -> None:
+    vp = frames.viewpoints.filter(pl.col("log") == str(ALL))
+    assert set(vp["metric"]) == set(analysis.load_runs(ALL)["metrics"][0].split(","))
+    assert vp["cost_matches_log"].drop_nulls().all()
+    own = vp.filter(pl.col("metric") == "PI_m")
+    # The planner's rule applied to the logged values and recomputed costs picks the goal.
+    assert (own["metric_choice"] == own["chosen"]).all()
+    assert own["chosen"].sum() == 6  # one goal per step but the final one
+    per_step = vp.group_by("step", "metric").agg(pl.col("metric_choice").sum())
+    assert set(per_step["metric_choice"]) <= {0, 1}
+
+
+def test_second_load_reads_the_cache_not_the_log(tmp_path, monkeypatch) -> None:
+    cache = tmp_path / "cache"
+    first = analysis.load_frames(ALL, cache_dir=cache)
+    sha = loading.file_sha256(ALL)
+    assert sorted(p.name for p in (cache / f"v{loading.CACHE_VERSION}" / sha).iterdir()) == [
+        "coverage.parquet",
+        "runs.parquet",
+        "steps.parquet",
+        "viewpoints.parquet",
+    ]
+
+    def no_reading(path):
+        raise AssertionError("read_log called although the cache holds the frames")
+
+    monkeypatch.setattr(loading, "read_log", no_reading)
+    copy = tmp_path / "moved" / "copy.mcap"  # same bytes elsewhere: same entry
+    copy.parent.mkdir()
+    shutil.copy(ALL, copy)
+    second = analysis.load_frames(copy, cache_dir=cache)
+    for kind in loading.KINDS:
+        a, b = getattr(first, kind), getattr(second, kind)
+        assert a.drop("log").equals(b.drop("log")), kind
+    assert set(second.runs["log"]) == {str(copy)}
+
+
+def test_unreadable_log_is_skipped_with_one_warning(tmp_path) -> None:
+    shutil.copy(ALL, tmp_path / "good.mcap")
+    bad = tmp_path / "sub" / "bad.mcap"
+    bad.parent.mkdir()
+    bad.write_bytes(b"not an mcap file")
+    lines: list[str] = []
+    runs = analysis.load_runs(tmp_path, cache_dir=tmp_path / "c", on_warning=lines.append)
+    assert len(lines) == 1 and str(bad) in lines[0] and "not an MCAP file" in lines[0]
+    row = runs.filter(pl.col("log") == str(bad)).row(0, named=True)
+    assert row["status"] == "corrupt" and "not an MCAP file" in row["problem"]
+    lines.clear()
+    steps = analysis.load_steps(tmp_path, cache_dir=tmp_path / "c", on_warning=lines.append)
+    assert len(lines) == 1 and set(steps["log"]) == {str(tmp_path / "good.mcap")}
+
+
+def test_cache_is_never_under_datasets(tmp_path) -> None:
+    with pytest.raises(InputError, match="datasets"):
+        analysis.load_runs(ALL, cache_dir=tmp_path / "datasets" / "cache")
