@@ -17,7 +17,7 @@ import numpy as np
 
 from explorer.mapping.grid import GridGeometry
 
-RECORD_SCHEMA_VERSION = "1.0"
+RECORD_SCHEMA_VERSION = "1.1"
 """major.minor of the record layout; a reader refuses an unknown major version."""
 
 

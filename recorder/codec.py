@@ -2,8 +2,15 @@
 
 Arrays travel as raw little-endian bytes with their dtype and shape (:func:`array_to_proto`),
 floats as protobuf doubles: decoding what was encoded gives the same bits. The map travels as a
-``foxglove.Grid`` whose cells hold the log-odds and the observed flag side by side, so Foxglove
-can show it and nothing is duplicated in the step message.
+``foxglove.Grid`` whose cells hold the log-odds and the observed flag side by side, followed by
+a display colour (red, green, blue, alpha bytes in ROS map colours) that Foxglove draws as is;
+nothing is duplicated in the step message.
+
+The prediction (:func:`encode_prediction`) keeps only the patch cells that the prediction map
+reads (docs/method.md section 6): cells inside the map that are unknown in the step's map. Their
+float32 mean and variance are stored bit for bit, byte-shuffled (all first bytes, then all
+second bytes, ...) so that the chunk's zstd finds the repeated exponent bytes; the other cells
+are not stored and read back as NaN.
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ from explorer.records import (
     ViewpointSet,
 )
 from recorder import schema
-from recorder.topics import FRAME_ID, MAP_FIELDS
+from recorder.topics import EPOCH_NS, FRAME_ID, MAP_FIELDS, MAP_VALUE_FIELDS
 
 _GRID_TYPES = {
     np.dtype("<f4"): PackedElementField.FLOAT32,
@@ -43,6 +50,12 @@ def time_ns(sim_time_s: float) -> int:
     if not (math.isfinite(sim_time_s) and sim_time_s >= 0):
         raise ValueError(f"simulated time must be finite and >= 0, got {sim_time_s!r}")
     return int(round(sim_time_s * 1e9))
+
+
+def log_time_ns(sim_time_s: float) -> int:
+    """MCAP log time (and foxglove ``timestamp``) of a simulated time: the fixed epoch
+    :data:`recorder.topics.EPOCH_NS` plus the simulated time in integer nanoseconds."""
+    return EPOCH_NS + time_ns(sim_time_s)
 
 
 def set_timestamp(stamp: Any, ns: int) -> None:
@@ -105,8 +118,41 @@ def encode_step(step: StepRecord) -> Any:
     return msg
 
 
+UNKNOWN_RGBA = (112, 137, 134, 255)
+"""RViz's colour of an unknown cell (occupancy -1) in its ``map`` scheme."""
+
+
+def map_rgba(log_odds: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """(H, W, 4) uint8 ROS/RViz map colours: grey from white (p = 0) to black (p = 1) in 101
+    steps of occupancy percent, unknown cells RViz's grey-green (:data:`UNKNOWN_RGBA`)."""
+    p = 1.0 / (1.0 + np.exp(-np.asarray(log_odds, dtype=np.float64)))
+    percent = np.rint(100.0 * p)
+    grey = np.rint(255.0 - 2.55 * percent).astype(np.uint8)
+    rgba = np.empty((*grey.shape, 4), np.uint8)
+    rgba[..., 0] = rgba[..., 1] = rgba[..., 2] = grey
+    rgba[..., 3] = 255
+    rgba[~np.asarray(observed, dtype=bool)] = UNKNOWN_RGBA
+    return rgba
+
+
+def _grid_frame(
+    grid: Grid, geometry: GridGeometry, ns: int, width: int, first_ij: tuple[int, int] = (0, 0)
+) -> None:
+    """Frame, time, pose and cell size of a grid whose cell [0, 0] is map cell ``first_ij``."""
+    res = float(geometry.resolution_m)
+    grid.frame_id = FRAME_ID
+    grid.column_count = width
+    set_timestamp(grid.timestamp, ns)
+    grid.pose.position.x = float(geometry.origin_x_m) + first_ij[1] * res
+    grid.pose.position.y = float(geometry.origin_y_m) + first_ij[0] * res
+    grid.pose.position.z = 0.0
+    grid.pose.orientation.w = 1.0
+    grid.cell_size.x = grid.cell_size.y = res
+
+
 def encode_grid(step: StepRecord, geometry: GridGeometry, ns: int) -> Grid:
-    """The map of a step as a foxglove.Grid: per cell the log-odds, then the observed byte."""
+    """The map of a step as a foxglove.Grid: per cell the log-odds, the observed byte, then the
+    display colour (red, green, blue, alpha; Foxglove picks these fields to colour the grid)."""
     log_odds = np.asarray(step.log_odds)
     observed = np.asarray(step.observed)
     value_dtype = log_odds.dtype.newbyteorder("<")
@@ -117,29 +163,54 @@ def encode_grid(step: StepRecord, geometry: GridGeometry, ns: int) -> Grid:
             f"log_odds {log_odds.shape} and observed {observed.shape} must be one (H, W) shape"
         )
     height, width = log_odds.shape
-    cell = np.empty((height, width), dtype=[("v", value_dtype), ("o", "u1")])
+    cell = np.empty((height, width), dtype=[("v", value_dtype), ("o", "u1"), ("c", "u1", (4,))])
     cell["v"] = log_odds
     cell["o"] = observed.astype(bool)
-    grid = Grid(frame_id=FRAME_ID, column_count=width)
-    set_timestamp(grid.timestamp, ns)
-    grid.pose.position.x = float(geometry.origin_x_m)
-    grid.pose.position.y = float(geometry.origin_y_m)
-    grid.pose.position.z = 0.0
-    grid.pose.orientation.w = 1.0
-    grid.cell_size.x = grid.cell_size.y = float(geometry.resolution_m)
+    cell["c"] = map_rgba(log_odds, observed)
+    grid = Grid()
+    _grid_frame(grid, geometry, ns, width)
     grid.cell_stride = cell.dtype.itemsize
     grid.row_stride = cell.dtype.itemsize * width
     grid.fields.add(name=MAP_FIELDS[0], offset=0, type=_GRID_TYPES[value_dtype])
-    grid.fields.add(name=MAP_FIELDS[1], offset=value_dtype.itemsize, type=PackedElementField.UINT8)
+    offset = value_dtype.itemsize
+    for name in MAP_FIELDS[1:]:
+        grid.fields.add(name=name, offset=offset, type=PackedElementField.UINT8)
+        offset += 1
     grid.data = cell.tobytes()
     return grid
 
 
+def display_grid(
+    fields: Mapping[str, np.ndarray],
+    rgba: np.ndarray,
+    geometry: GridGeometry,
+    ns: int,
+    first_ij: tuple[int, int] = (0, 0),
+) -> Grid:
+    """A display-only foxglove.Grid of uint8 value fields, then red, green, blue, alpha (cells
+    with alpha 0 are not drawn); its cell [0, 0] is map cell ``first_ij``."""
+    height, width = rgba.shape[:2]
+    names = [*fields, "red", "green", "blue", "alpha"]
+    cells = np.empty((height, width, len(names)), np.uint8)
+    for k, values in enumerate(fields.values()):
+        cells[..., k] = values
+    cells[..., len(fields) :] = rgba
+    grid = Grid()
+    _grid_frame(grid, geometry, ns, width, first_ij)
+    grid.cell_stride = len(names)
+    grid.row_stride = len(names) * width
+    for k, name in enumerate(names):
+        grid.fields.add(name=name, offset=k, type=PackedElementField.UINT8)
+    grid.data = cells.tobytes()
+    return grid
+
+
 def decode_grid(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
-    """(log_odds (H, W) float32|float64, observed (H, W) bool) of a /map message."""
+    """(log_odds (H, W) float32|float64, observed (H, W) bool) of a /map message (the colour
+    fields, absent from logs of schema 1.0, are display only and not read)."""
     fields = {f.name: f for f in grid.fields}
     types = {v: k for k, v in _GRID_TYPES.items()}
-    if set(fields) != set(MAP_FIELDS) or fields["log_odds"].type not in types:
+    if not set(MAP_VALUE_FIELDS) <= set(fields) or fields["log_odds"].type not in types:
         raise InputError(f"/map message has fields {sorted(fields)}, expected {list(MAP_FIELDS)}")
     width, stride = grid.column_count, grid.cell_stride
     if width == 0 or grid.row_stride != width * stride or len(grid.data) % grid.row_stride:
@@ -156,20 +227,72 @@ def decode_grid(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(cells["v"]), cells["o"].astype(bool)
 
 
-def encode_prediction(step: int, prediction: PredictionSet) -> Any:
-    msg = schema.Prediction(step=int(step))
+def kept_cells(offsets_ij: np.ndarray, area: int, observed: np.ndarray) -> np.ndarray:
+    """(F, A, A) bool: the patch cells the prediction map reads, i.e. inside the map and
+    unknown (not observed) in the step's map, in the order the values are stored."""
+    h, w = observed.shape
+    offsets = np.asarray(offsets_ij, dtype=np.int64).reshape(-1, 2)
+    kept = np.zeros((len(offsets), area, area), bool)
+    unknown = ~np.asarray(observed, dtype=bool)
+    for f, (i0, j0) in enumerate(offsets):
+        r0, r1 = max(int(i0), 0), min(int(i0) + area, h)
+        c0, c1 = max(int(j0), 0), min(int(j0) + area, w)
+        if r0 < r1 and c0 < c1:
+            kept[f, r0 - i0 : r1 - i0, c0 - j0 : c1 - j0] = unknown[r0:r1, c0:c1]
+    return kept
+
+
+def _shuffle(values: np.ndarray) -> bytes:
+    """Byte-shuffle float32 values: byte 0 of every value, then byte 1, ... (lossless)."""
+    raw = np.ascontiguousarray(values, dtype="<f4").view(np.uint8).reshape(-1, 4)
+    return raw.T.tobytes()
+
+
+def _unshuffle(data: bytes, n: int) -> np.ndarray:
+    if len(data) != 4 * n:
+        raise InputError(f"corrupt prediction in log: {len(data)} bytes for {n} float32 values")
+    planes = np.frombuffer(data, dtype=np.uint8).reshape(4, n)
+    return np.ascontiguousarray(planes.T).view("<f4").reshape(n)
+
+
+def encode_prediction(step: int, prediction: PredictionSet, observed: np.ndarray) -> Any:
+    """The ``explog.Prediction`` of a step: per frontier its patch offset, and the mean and
+    variance at the cells :func:`kept_cells` selects (the step's ``observed`` map)."""
+    mean = np.asarray(prediction.mean)
+    variance = np.asarray(prediction.variance)
+    if mean.dtype != np.float32 or variance.dtype != np.float32 or mean.shape != variance.shape:
+        raise ValueError(
+            f"prediction mean/variance must be float32 of one shape, got {mean.dtype} "
+            f"{mean.shape} and {variance.dtype} {variance.shape}"
+        )
+    area = int(mean.shape[-1]) if mean.ndim == 3 else 0
+    kept = kept_cells(prediction.offsets_ij, area, observed)
+    msg = schema.Prediction(step=int(step), area=area)
     array_to_proto(prediction.offsets_ij, msg.offsets_ij)
-    array_to_proto(prediction.mean, msg.mean)
-    array_to_proto(prediction.variance, msg.variance)
+    msg.kept_mean = _shuffle(mean[kept])
+    msg.kept_variance = _shuffle(variance[kept])
     return msg
 
 
-def decode_prediction(msg: Any) -> PredictionSet:
-    return PredictionSet(
-        offsets_ij=array_from_proto(msg.offsets_ij),
-        mean=array_from_proto(msg.mean),
-        variance=array_from_proto(msg.variance),
-    )
+def decode_prediction(msg: Any, observed: np.ndarray) -> PredictionSet:
+    """The step's PredictionSet: stored cells bit for bit, the cells not stored NaN. Logs of
+    schema 1.0 hold whole patches (``mean``/``variance`` arrays) and read back whole."""
+    offsets = array_from_proto(msg.offsets_ij)
+    if msg.HasField("mean"):
+        return PredictionSet(
+            offsets_ij=offsets,
+            mean=array_from_proto(msg.mean),
+            variance=array_from_proto(msg.variance),
+        )
+    area = int(msg.area)
+    kept = kept_cells(offsets, area, observed)
+    n = int(kept.sum())
+    mean = np.full(kept.shape, np.nan, np.float32)
+    variance = np.full(kept.shape, np.nan, np.float32)
+    mean[kept] = _unshuffle(msg.kept_mean, n)
+    variance[kept] = _unshuffle(msg.kept_variance, n)
+    mean.flags.writeable = variance.flags.writeable = False
+    return PredictionSet(offsets_ij=offsets, mean=mean, variance=variance)
 
 
 def decode_step(

@@ -1,5 +1,6 @@
-"""Foxglove display messages: planned path, frontiers and viewpoints (the robot pose at every
-scan and step is :func:`recorder.wire.pose_in_frame_bytes`).
+"""Foxglove display messages: planned path, frontiers, viewpoints, the camera's field of view
+and the prediction layers (the robot pose and ``/tf`` at every scan and step are
+:func:`recorder.wire.pose_in_frame_bytes` and :func:`recorder.wire.frame_transform_bytes`).
 
 These are for viewers (Foxglove, ``rerun mcap convert``); the exact values live in the
 ``explog.*`` messages. Display coordinates are rounded to float32 precision, which keeps
@@ -18,9 +19,10 @@ from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from explorer.mapping.grid import GridGeometry
+from explorer.metrics.prediction_map import average_patches
 from explorer.records import StepRecord
-from recorder.codec import set_timestamp
-from recorder.topics import FRAME_ID
+from recorder.codec import display_grid, set_timestamp
+from recorder.topics import FRAME_ID, ROBOT_FRAME_ID, SENSOR_FRAME_ID
 from recorder.wire import Layout, Spec
 
 # Ten well-separated categorical colours (frontier f gets PALETTE[f % 10]), RGB 0-1.
@@ -211,4 +213,90 @@ def viewpoints_message(step: StepRecord, method: str, n_yaws: int, ns: int) -> S
         _set_pose(sphere.pose, step.goal.pose.x_m, step.goal.pose.y_m, step.goal.pose.yaw_rad, 0.1)
         sphere.size.x = sphere.size.y = sphere.size.z = 0.3
         _set_color(sphere.color, np.array([1.0, 0.0, 0.0]))
+    return msg
+
+
+VARIANCE_TOP = 0.25
+"""Top of the variance colour ramp: a Bernoulli variance is at most 1/4."""
+
+
+def prediction_display(step: StepRecord, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
+    """(mean, variance, shown), each (H, W): the prediction map's layers where it differs from
+    the map (unknown cells inside a frontier's area; docs/method.md section 6), ``shown`` True
+    there. Only those cells are ever stored, so a replay shows the same."""
+    assert step.prediction is not None
+    mean, variance, count = average_patches(step.prediction, shape)
+    shown = (count > 0) & ~np.asarray(step.observed, dtype=bool)
+    return np.where(shown, mean, 0.0), np.where(shown, variance, 0.0), shown
+
+
+def _ramp_u8(t: np.ndarray) -> np.ndarray:
+    """(..., 3) uint8 viridis-like colours of t in [0, 1]."""
+    flat = np.clip(np.asarray(t, dtype=np.float64).ravel(), 0.0, 1.0)
+    rgb = value_colors(np.concatenate([[0.0, 1.0], flat]))[2:]
+    return np.asarray(np.rint(255 * rgb), np.uint8).reshape(*np.shape(t), 3)
+
+
+def _bounding_box(mask: np.ndarray) -> tuple[slice, slice]:
+    """Rows and columns of the smallest box holding every True cell (one cell if none)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if len(rows) == 0:
+        return slice(0, 1), slice(0, 1)
+    return slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)
+
+
+def prediction_grids(step: StepRecord, geometry: GridGeometry, ns: int) -> tuple[Any, Any]:
+    """(mean, variance) as display foxglove.Grids, quantised to uint8 (the exact values are in
+    ``/explog/prediction``): ``occupancy_pct`` in steps of 2 (0-100) drawn in map greys,
+    ``variance_milli`` (variance x 1000) in steps of 5 (0-250) on a viridis ramp. Each grid
+    covers the bounding box of the cells the prediction fills; other cells are transparent.
+    The coarse steps keep the two channels at about 3 KB per step together."""
+    mean, variance, shown = prediction_display(step, geometry.shape)
+    box = _bounding_box(shown)
+    mean, variance, shown = mean[box], variance[box], shown[box]
+    first = (int(box[0].start), int(box[1].start))
+    alpha = np.where(shown, 230, 0).astype(np.uint8)
+    pct = (2 * np.rint(50.0 * np.clip(mean, 0.0, 1.0))).astype(np.uint8)
+    grey = np.rint(255.0 - 2.55 * pct).astype(np.uint8)
+    mean_rgba = np.dstack([grey, grey, grey, alpha])
+    milli = (5 * np.rint(200.0 * np.clip(variance, 0.0, VARIANCE_TOP))).astype(np.uint8)
+    var_rgba = np.dstack([_ramp_u8(milli / (1000 * VARIANCE_TOP)), alpha])
+    for layer in (pct, milli, mean_rgba, var_rgba):
+        layer[~shown] = 0
+    return (
+        display_grid({"occupancy_pct": pct}, mean_rgba, geometry, ns, first),
+        display_grid({"variance_milli": milli}, var_rgba, geometry, ns, first),
+    )
+
+
+def fov_message(fov_rad: float, max_range_m: float, radius_m: float, ns: int) -> SceneUpdate:
+    """The camera's field of view in ``camera_link`` (a translucent wedge out to the maximum
+    range) and the robot's footprint in ``base_link`` (a disc of its radius), both
+    frame-locked so that they follow the robot's ``/tf`` between updates."""
+    msg = SceneUpdate()
+    body = msg.entities.add(frame_id=ROBOT_FRAME_ID, id="footprint", frame_locked=True)
+    set_timestamp(body.timestamp, ns)
+    disc = body.cylinders.add()
+    disc.pose.position.z = 0.05
+    disc.pose.orientation.w = 1.0
+    disc.size.x = disc.size.y = _f32(2 * radius_m)
+    disc.size.z = 0.1
+    _set_color(disc.color, np.array([1.0, 0.55, 0.0]), 0.9)
+    entity = msg.entities.add(frame_id=SENSOR_FRAME_ID, id="fov", frame_locked=True)
+    set_timestamp(entity.timestamp, ns)
+    angles = np.linspace(-fov_rad / 2, fov_rad / 2, 9)
+    arc = np.column_stack([max_range_m * np.cos(angles), max_range_m * np.sin(angles)])
+    fan = entity.triangles.add()
+    fan.pose.orientation.w = 1.0
+    _set_color(fan.color, np.array([1.0, 0.55, 0.0]), 0.15)
+    for a, b in zip(arc[:-1], arc[1:], strict=True):
+        for x, y in ((0.0, 0.0), a, b):
+            point = fan.points.add()
+            point.x, point.y, point.z = _f32(x), _f32(y), 0.02
+    outline = entity.lines.add(type=0, thickness=0.02, scale_invariant=False)  # LINE_STRIP
+    outline.pose.orientation.w = 1.0
+    _set_color(outline.color, np.array([1.0, 0.55, 0.0]), 0.8)
+    for x, y in [(0.0, 0.0), *arc, (0.0, 0.0)]:
+        point = outline.points.add()
+        point.x, point.y, point.z = _f32(x), _f32(y), 0.02
     return msg

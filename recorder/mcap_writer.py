@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 from typing import IO, Any
 
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.Grid_pb2 import Grid
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
@@ -29,6 +30,7 @@ from recorder import codec, display, schema, topics, wire
 from recorder.provenance import run_metadata
 
 _FOXGLOVE = {
+    "foxglove.FrameTransform": FrameTransform,
     "foxglove.Grid": Grid,
     "foxglove.PoseInFrame": PoseInFrame,
     "foxglove.PosesInFrame": PosesInFrame,
@@ -97,14 +99,28 @@ class McapSink:
             sequence=sequence & 0xFFFFFFFF,
         )
 
-    def _pose(self, ns: int, step: int, pose: Pose2D) -> None:
+    def _tf(self, ns: int, step: int, pose: Pose2D) -> None:
+        """/tf map -> base_link (every scan and step)."""
         x, y, yaw = float(pose.x_m), float(pose.y_m), float(pose.yaw_rad)
-        self._put(topics.POSE, wire.pose_in_frame_bytes(ns, topics.FRAME_ID, x, y, yaw), ns, step)
+        robot = wire.frame_transform_bytes(ns, topics.FRAME_ID, topics.ROBOT_FRAME_ID, x, y, yaw)
+        self._put(topics.TF, robot, ns, step)
+
+    def _sensor_tf(self, ns: int, step: int) -> None:
+        """/tf base_link -> camera_link, at every step: it is constant (the camera sits at the
+        robot's centre), so repeating it at the scan rate would only cost bytes."""
+        data = wire.frame_transform_bytes(
+            ns, topics.ROBOT_FRAME_ID, topics.SENSOR_FRAME_ID, 0.0, 0.0, 0.0, z=0.02
+        )
+        self._put(topics.TF, data, ns, step)
 
     def start(self, start: RunStart) -> None:
         self._start = start
         self._method = str(start.config.get("method", ""))
         self._n_yaws = int(dict(start.config.get("planner", {})).get("n_yaws", 8))
+        sensor = dict(start.config.get("sensor", {}))
+        self._fov_rad = float(sensor.get("fov_rad", 1.5707963267948966))
+        self._max_range_m = float(sensor.get("max_range_m", 5.0))
+        self._robot_radius_m = float(dict(start.config.get("robot", {})).get("radius_m", 0.2))
         self._writer.add_metadata(topics.METADATA_NAME, run_metadata(start))
         self._register_channels()
         self._file.flush()  # the metadata survives a kill before the first step
@@ -117,29 +133,40 @@ class McapSink:
 
     def _write_scans(self) -> None:
         for scan in self._scans:
-            ns = codec.time_ns(scan.sim_time_s)
+            ns = codec.log_time_ns(scan.sim_time_s)
             p, k = scan.pose, int(scan.step)
             x, y, yaw = float(p.x_m), float(p.y_m), float(p.yaw_rad)
             data = wire.scan_bytes(k, float(scan.sim_time_s), x, y, yaw, float(scan.coverage))
             self._put(topics.SCAN, data, ns, k)
-            self._put(topics.POSE, wire.pose_in_frame_bytes(ns, topics.FRAME_ID, x, y, yaw), ns, k)
+            self._tf(ns, k, p)
         self._scans.clear()
 
     def step(self, step: StepRecord) -> None:
         assert self._start is not None
         self._write_scans()
-        ns = codec.time_ns(step.sim_time_s)
+        ns = codec.log_time_ns(step.sim_time_s)
         k = int(step.step)
         geometry = self._start.geometry
         self._put(topics.TIMING, codec.encode_timing(k, step.timings_s), ns, k)
         self._put(topics.MAP, codec.encode_grid(step, geometry, ns), ns, k)
-        self._pose(ns, k, step.pose)
+        # /robot/pose only at steps: /tf and /explog/scan carry the pose at the scan rate.
+        p = step.pose
+        x, y, yaw = float(p.x_m), float(p.y_m), float(p.yaw_rad)
+        self._put(topics.POSE, wire.pose_in_frame_bytes(ns, topics.FRAME_ID, x, y, yaw), ns, k)
+        self._tf(ns, k, p)
+        self._sensor_tf(ns, k)
         self._put(topics.PATH, display.path_message(step.path_xy_m, ns), ns, k)
         self._put(topics.FRONTIERS, display.frontiers_message(step, geometry, ns), ns, k)
         viewpoints = display.viewpoints_message(step, self._method, self._n_yaws, ns)
         self._put(topics.VIEWPOINTS, viewpoints, ns, k)
+        fov = display.fov_message(self._fov_rad, self._max_range_m, self._robot_radius_m, ns)
+        self._put(topics.FOV, fov, ns, k)
         if step.prediction is not None:
-            self._put(topics.PREDICTION, codec.encode_prediction(k, step.prediction), ns, k)
+            prediction = codec.encode_prediction(k, step.prediction, step.observed)
+            self._put(topics.PREDICTION, prediction, ns, k)
+            mean, variance = display.prediction_grids(step, geometry, ns)
+            self._put(topics.PRED_MEAN, mean, ns, k)
+            self._put(topics.PRED_VARIANCE, variance, ns, k)
         self._put(topics.STEP, codec.encode_step(step), ns, k)
         self._steps_since_flush += 1
         if self._steps_since_flush >= self._flush_every:
@@ -147,7 +174,7 @@ class McapSink:
 
     def summary(self, summary: RunSummary) -> None:
         self._write_scans()
-        ns = max(self._last_ns, codec.time_ns(summary.exploration_time_s))
+        ns = max(self._last_ns, codec.log_time_ns(summary.exploration_time_s))
         self._put(topics.STATUS, codec.encode_status(summary), ns, 0)
         wall = {"wall_time_s": float(summary.wall_time_s)}
         self._put(topics.TIMING, codec.encode_timing(-1, wall), ns, 0)

@@ -59,7 +59,7 @@ class LogData:
     truncated: bool  # the file ends before its footer (writer killed)
     channels: Mapping[str, ChannelInfo]  # topic -> info, in channel id order
     metadata: Mapping[str, str]  # the raw "explog" metadata record (versions, git, cpu, ...)
-    start_time_s: float = 0.0  # simulated time of the first and last message
+    start_time_s: float = 0.0  # simulated time of the first and last message (log time - epoch)
     end_time_s: float = 0.0
     _order: tuple[tuple[str, int], ...] = field(default=(), repr=False)
 
@@ -105,7 +105,7 @@ class _Collector:
         self.schemas: dict[int, Schema] = {}
         self.counts: Counter[int] = Counter()
         self.grids: dict[int, Grid] = {}
-        self.predictions: dict[int, PredictionSet] = {}
+        self.predictions: dict[int, Any] = {}  # explog.Prediction, decoded with its step's map
         self.timings: dict[int, dict[str, float]] = {}
         self.step_msgs: list[Any] = []
         self.scans: list[ScanRecord] = []
@@ -136,7 +136,7 @@ class _Collector:
             self.grids[m.sequence] = Grid.FromString(data)
         elif topic == topics.PREDICTION:
             msg = schema.Prediction.FromString(data)
-            self.predictions[msg.step] = codec.decode_prediction(msg)
+            self.predictions[msg.step] = msg
         elif topic == topics.TIMING:
             msg = schema.Timing.FromString(data)
             if msg.step < 0:
@@ -152,10 +152,13 @@ class _Collector:
         index: dict[int, int] = {}
         for k, msg in enumerate(self.step_msgs):
             grid = self.grids.get(msg.step & 0xFFFFFFFF)
-            prediction = self.predictions.get(msg.step)
-            if grid is None or (msg.has_prediction and prediction is None):
+            prediction_msg = self.predictions.get(msg.step)
+            if grid is None or (msg.has_prediction and prediction_msg is None):
                 continue  # cannot happen with chunk-per-step writing; be safe anyway
             log_odds, observed = codec.decode_grid(grid)
+            prediction: PredictionSet | None = None
+            if prediction_msg is not None:
+                prediction = codec.decode_prediction(prediction_msg, observed)
             timings = self.timings.get(msg.step, {})
             index[k] = len(out)
             out.append(codec.decode_step(msg, log_odds, observed, prediction, timings))
@@ -245,6 +248,7 @@ def read_log(path: Path | str) -> LogData:
             schema_name=schema_record.name if schema_record is not None else "",
             message_count=collector.counts[cid],
         )
+    epoch_ns = 0 if start.record_schema_version == "1.0" else topics.EPOCH_NS
     return LogData(
         path=path,
         start=start,
@@ -254,7 +258,7 @@ def read_log(path: Path | str) -> LogData:
         truncated=truncated,
         channels=channels,
         metadata=meta,
-        start_time_s=(collector.first_ns or 0) / 1e9,
-        end_time_s=collector.last_ns / 1e9,
+        start_time_s=((collector.first_ns or epoch_ns) - epoch_ns) / 1e9,
+        end_time_s=max(collector.last_ns - epoch_ns, 0) / 1e9,
         _order=tuple(order),
     )

@@ -35,10 +35,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from explorer.mapping.grid import GridGeometry
-from explorer.metrics.prediction_map import average_patches
-from explorer.records import Pose2D, PredictionSet, RunStart, RunSummary, ScanRecord, StepRecord
+from explorer.records import Pose2D, RunStart, RunSummary, ScanRecord, StepRecord
 from recorder.codec import time_ns
-from recorder.display import PALETTE, display_metric, value_colors
+from recorder.display import PALETTE, display_metric, prediction_display, value_colors
 
 _GOAL_SERIES = ("information", "utility", "path_cost_m")
 _BLUE = np.array([[40, 90, 220]], np.uint8)
@@ -239,7 +238,7 @@ class RrdSink:
         self._frontiers(step, geometry)
         self._viewpoints(step)
         if step.prediction is not None:
-            self._prediction(step.prediction, geometry)
+            self._prediction(step, geometry)
         rec.log("planner/counts", rr.Scalars([step.frontiers.count, step.viewpoints.count]))
         rec.log("log", rr.TextLog(self._decision_text(step), level=rr.TextLogLevel.INFO))
 
@@ -304,10 +303,9 @@ class RrdSink:
         rec.log("metrics", rr.Scalars(at_goal))
         rec.log("planner/goal", rr.Scalars([goal.information, goal.utility, goal.path_cost_m]))
 
-    def _prediction(self, prediction: PredictionSet, geometry: GridGeometry) -> None:
-        mean, var, count = average_patches(prediction, geometry.shape)
-        covered = count > 0
-        alpha = np.where(covered, 200, 0).astype(np.uint8)
+    def _prediction(self, step: StepRecord, geometry: GridGeometry) -> None:
+        mean, var, shown = prediction_display(step, geometry.shape)
+        alpha = np.where(shown, 200, 0).astype(np.uint8)
         grey = _u8(1.0 - np.clip(mean, 0.0, 1.0))  # free white, occupied black, as the map
         mean_rgba = np.dstack([grey, grey, grey, alpha])
         # Bernoulli variance is at most 0.25: scale so that 0.25 is the top of the ramp.

@@ -1,9 +1,10 @@
 """Stable names of everything in an explog MCAP file (the table in recorder/README.md).
 
-Every message is protobuf. Log time = publish time = simulated time in integer nanoseconds,
-so the same configuration and seed give the same messages; only ``TIMING`` carries wall-clock
-values and is left out of the determinism digest. ``sequence`` is the decision step index on
-the step-scoped channels, so a reader can pair a step's messages without relying on order.
+Every message is protobuf. Log time = publish time = :data:`EPOCH_NS` + simulated time in
+integer nanoseconds (never the wall clock), so the same configuration and seed give the same
+messages; only ``TIMING`` carries wall-clock values and is left out of the determinism digest.
+``sequence`` is the decision step index on the step-scoped channels, so a reader can pair a
+step's messages without relying on order.
 """
 
 from __future__ import annotations
@@ -15,7 +16,16 @@ PROFILE = ""
 METADATA_NAME = "explog"
 """Name of the MCAP metadata record written first (configuration, plan, versions, ...)."""
 FRAME_ID = "map"
-"""Frame of every foxglove message: the world frame, x right, y up, metres."""
+"""World frame of the foxglove messages: x right, y up, metres."""
+ROBOT_FRAME_ID = "base_link"
+"""The robot body: origin at its centre, x forward (``/tf`` gives map -> base_link)."""
+SENSOR_FRAME_ID = "camera_link"
+"""The depth camera: at the robot's centre, looking along x (base_link -> camera_link)."""
+
+EPOCH_NS = 946_684_800 * 1_000_000_000
+"""Log time of simulated time 0: 2000-01-01T00:00:00Z. Fixed, so that log times are
+deterministic; a viewer's clock shows that date plus the simulated time. Logs of record
+schema 1.0 used epoch 0 (1970-01-01)."""
 
 STEP = "/explog/step"
 SCAN = "/explog/scan"
@@ -27,6 +37,10 @@ POSE = "/robot/pose"
 PATH = "/planner/path"
 FRONTIERS = "/planner/frontiers"
 VIEWPOINTS = "/planner/viewpoints"
+TF = "/tf"
+FOV = "/robot/fov"
+PRED_MEAN = "/prediction/mean"
+PRED_VARIANCE = "/prediction/variance"
 
 SCHEMAS: dict[str, str] = {
     STEP: "explog.Step",
@@ -39,12 +53,19 @@ SCHEMAS: dict[str, str] = {
     PATH: "foxglove.PosesInFrame",
     FRONTIERS: "foxglove.SceneUpdate",
     VIEWPOINTS: "foxglove.SceneUpdate",
+    TF: "foxglove.FrameTransform",
+    FOV: "foxglove.SceneUpdate",
+    PRED_MEAN: "foxglove.Grid",
+    PRED_VARIANCE: "foxglove.Grid",
 }
 """Topic -> protobuf full name, in channel registration order (channel id = position + 1)."""
 
 NONDETERMINISTIC = frozenset({TIMING})
 """Topics whose payloads hold wall-clock values."""
 
-MAP_FIELDS = ("log_odds", "observed")
-"""Fields of each /map cell: the log-odds (FLOAT32, or FLOAT64 if the map is float64) at offset 0,
-then the observed flag (UINT8, 0 or 1)."""
+MAP_VALUE_FIELDS = ("log_odds", "observed")
+"""The lossless fields of each /map cell: the log-odds (FLOAT32, or FLOAT64 if the map is
+float64) at offset 0, then the observed flag (UINT8, 0 or 1)."""
+MAP_FIELDS = (*MAP_VALUE_FIELDS, "red", "green", "blue", "alpha")
+"""Every /map cell field: the value fields, then the display colour (UINT8 each, ROS map
+colours), which Foxglove's grid renderer picks up by these names."""

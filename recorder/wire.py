@@ -120,3 +120,30 @@ def pose_in_frame_bytes(ns: int, frame_id: str, x: float, y: float, yaw: float) 
         + varint(len(pose))
         + pose
     )
+
+
+def frame_transform_bytes(
+    ns: int, parent: str, child: str, x: float, y: float, yaw: float, z: float = 0.0
+) -> bytes:
+    """``foxglove.FrameTransform`` {timestamp = 1, parent_frame_id = 2, child_frame_id = 3,
+    translation = 4, rotation = 5}: ``child`` at (x, y, z) in ``parent``, turned by ``yaw``."""
+    seconds, nanos = divmod(ns, 1_000_000_000)
+    stamp = b"\x08" + varint(seconds) + b"\x10" + varint(nanos)
+    p, c = parent.encode(), child.encode()
+    translation = _FRAME.pack(0x09, x, 0x11, y, 0x19, z)
+    rotation = _QUAT.pack(0x09, 0.0, 0x11, 0.0, 0x19, math.sin(yaw / 2), 0x21, math.cos(yaw / 2))
+    return (
+        b"\x0a"
+        + varint(len(stamp))
+        + stamp
+        + b"\x12"
+        + varint(len(p))
+        + p
+        + b"\x1a"
+        + varint(len(c))
+        + c
+        + b"\x22\x1b"
+        + translation
+        + b"\x2a\x24"
+        + rotation
+    )

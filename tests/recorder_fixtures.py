@@ -26,6 +26,7 @@ from explorer.records import (
     StepRecord,
     ViewpointSet,
 )
+from recorder.codec import kept_cells
 
 PLAN = {
     "id": "synthetic",
@@ -226,8 +227,21 @@ def assert_steps_equal(a: StepRecord, b: StepRecord, *, timings: bool = True) ->
     same(a.path_xy_m, b.path_xy_m)
     assert (a.prediction is None) == (b.prediction is None)
     if a.prediction is not None and b.prediction is not None:
-        for name in ("offsets_ij", "mean", "variance"):
-            same(getattr(a.prediction, name), getattr(b.prediction, name))
+        same(a.prediction.offsets_ij, b.prediction.offsets_ij)
+        # The log keeps the cells the prediction map reads (unknown, inside the map) bit for
+        # bit and reads the others back as NaN.
+        area = a.prediction.mean.shape[-1]
+        kept = kept_cells(a.prediction.offsets_ij, area, a.observed)
+        for name in ("mean", "variance"):
+            x, y = getattr(a.prediction, name), getattr(b.prediction, name)
+            assert x.dtype == y.dtype and x.shape == y.shape
+            same(x[kept], y[kept])
+            rest_x, rest_y = x[~kept], y[~kept]
+            assert (
+                rest_x.tobytes() == rest_y.tobytes()
+                or np.isnan(rest_x).all()
+                or (np.isnan(rest_y).all())
+            )
     if timings:
         assert dict(a.timings_s) == dict(b.timings_s)
 

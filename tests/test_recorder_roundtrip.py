@@ -81,7 +81,9 @@ def test_channels_are_the_documented_ones(tmp_path: Path) -> None:
     assert {t: c.schema_name for t, c in log.channels.items()} == topics.SCHEMAS
     counts = {t: c.message_count for t, c in log.channels.items()}
     assert counts[topics.STEP] == counts[topics.MAP] == counts[topics.FRONTIERS] == 3
-    assert counts[topics.SCAN] == 6 and counts[topics.POSE] == 6 + 3
+    assert counts[topics.SCAN] == 6 and counts[topics.POSE] == 3
+    assert counts[topics.TF] == 6 + 3 + 3  # map -> base_link at scans and steps, + camera
+    assert counts[topics.PREDICTION] == counts[topics.PRED_MEAN] == counts[topics.PRED_VARIANCE]
     assert counts[topics.TIMING] == 3 + 1 and counts[topics.STATUS] == 1
     meta = log.metadata
     assert json.loads(meta["config"])["seed"] == 0
@@ -157,3 +159,28 @@ def test_a_failing_recording_does_not_cost_the_log(
     assert read_log(tmp_path / "run.mcap").status == "finished"
     assert (tmp_path / "run.rrd.partial").exists() and not (tmp_path / "run.rrd").exists()
     real_close(writer._rrd)  # type: ignore[arg-type]  # let the stream end cleanly
+
+
+def test_prediction_keeps_only_the_cells_the_prediction_map_reads(tmp_path: Path) -> None:
+    from explorer.metrics.prediction_map import decision_layers
+    from recorder.codec import encode_prediction, kept_cells
+
+    records = make_run(5, n_steps=3, scans_per_step=1)
+    _write(tmp_path, records)
+    written = [r for r in records if isinstance(r, StepRecord) and r.prediction is not None]
+    read = {s.step: s for s in read_log(tmp_path / "run.mcap").steps}
+    assert written
+    for step in written:
+        assert step.prediction is not None
+        msg = encode_prediction(step.step, step.prediction, step.observed)
+        kept = kept_cells(step.prediction.offsets_ij, 80, step.observed)
+        assert 0 < kept.sum() < kept.size  # some cells are dropped, some kept
+        assert len(msg.kept_mean) == len(msg.kept_variance) == 4 * int(kept.sum())
+        back = read[step.step]
+        # What the metrics read is the same, bit for bit.
+        a = decision_layers(step.log_odds, step.observed, step.prediction)
+        b = decision_layers(back.log_odds, back.observed, back.prediction)
+        assert a.pred_prob is not None and b.pred_prob is not None
+        assert a.pred_prob.tobytes() == b.pred_prob.tobytes()
+        assert a.pred_var is not None and b.pred_var is not None
+        assert a.pred_var.tobytes() == b.pred_var.tobytes()

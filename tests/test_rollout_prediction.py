@@ -60,8 +60,8 @@ def test_score_all_logs_seven_metrics_and_predictions(
         assert len(sa.viewpoints.values) == 7
         if sa.prediction is not None:
             assert sb.prediction is not None
-            assert np.array_equal(sa.prediction.mean, sb.prediction.mean)  # seeded dropout
-            assert np.array_equal(sa.prediction.variance, sb.prediction.variance)
+            assert np.array_equal(sa.prediction.mean, sb.prediction.mean, equal_nan=True)  # seeded
+            assert np.array_equal(sa.prediction.variance, sb.prediction.variance, equal_nan=True)
         # The goal follows the run's own method.
         if sa.goal is not None:
             assert sa.goal.information == sa.viewpoints.values["PI_m"][sa.goal.viewpoint_index]

@@ -56,6 +56,14 @@ def _logging_section() -> None:
         runs.sort(key=lambda b: b.overhead)
         print(format_logging_budget(runs[len(runs) // 2]))
         print(f"overheads of the {repeats} runs: " + ", ".join(f"{b.overhead:.1%}" for b in runs))
+    # With predictions: the prediction patches dominate the log (one run, inline writer).
+    from explog.commands.run import load_predictor
+
+    pi_m = dataclasses.replace(config, method="PI_m")
+    predictor = load_predictor(pi_m)
+    with_prediction = logging_budget(lambda: rollout(pi_m, plan=plan, predictor=predictor))
+    print("\nenv1, PI_m seed 0 (with predictions), MCAP + .rrd, one run, inline writer")
+    print(format_logging_budget(with_prediction))
 
 
 def _prediction_section() -> None:
@@ -81,7 +89,8 @@ SECTIONS: list[BenchSection] = [
     ),
     BenchSection(
         "logging",
-        "what the MCAP log and the Rerun recording cost a run (env1), inline and in a child",
+        "what the MCAP log and the Rerun recording cost a run (env1), inline and in a child; "
+        "KB/step without (I_m) and with predictions (PI_m)",
         _logging_section,
     ),
     BenchSection(

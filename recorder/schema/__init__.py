@@ -109,8 +109,18 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
         (
             ("int64", "step", 1, ""),
             ("Array", "offsets_ij", 2, "(F, 2) int32, map (row, col) of each patch's [0, 0]"),
-            ("Array", "mean", 3, "(F, A, A) float32"),
-            ("Array", "variance", 4, "(F, A, A) float32"),
+            ("Array", "mean", 3, "schema 1.0 logs only: (F, A, A) float32 whole patches"),
+            ("Array", "variance", 4, "schema 1.0 logs only: (F, A, A) float32 whole patches"),
+            ("int64", "area", 5, "A, the side of each square patch in cells"),
+            (
+                "bytes",
+                "kept_mean",
+                6,
+                "float32 mean at the kept cells (patch by patch, row-major; kept = inside the "
+                "map and unknown in this step's /map), byte-shuffled: byte 0 of every value, "
+                "then byte 1, 2, 3 (little-endian)",
+            ),
+            ("bytes", "kept_variance", 7, "float32 variance at the kept cells, as kept_mean"),
         ),
     ),
     (
