@@ -17,7 +17,7 @@ from explorer.errors import InputError
 from explorer.mapping.occupancy import OccupancyMap
 from explorer.planning.paths import inflate
 from explorer.records import Pose2D
-from explorer.world.floorplan import FloorPlan
+from explorer.world.floorplan import Plan
 from explorer.world.physics import World, wrap_angle
 from explorer.world.raster import GroundTruth, rasterize
 
@@ -33,7 +33,7 @@ def seed_streams(seed: int) -> dict[str, np.random.SeedSequence]:
 class ExplorationEnv:
     """State of one run. Methods move the robot and integrate scans; nothing here plans."""
 
-    def __init__(self, config: RunConfig, plan: FloorPlan) -> None:
+    def __init__(self, config: RunConfig, plan: Plan) -> None:
         self.config = config
         self.plan = plan
         self.truth: GroundTruth = rasterize(

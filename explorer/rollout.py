@@ -30,7 +30,7 @@ from explorer.records import (
     ScanRecord,
     StepRecord,
 )
-from explorer.world.floorplan import FloorPlan, load_plan
+from explorer.world.floorplan import Plan, load_plan
 
 Record = RunStart | ScanRecord | StepRecord | RunSummary
 
@@ -62,7 +62,7 @@ def metrics_for(config: RunConfig, *, with_prediction: bool) -> tuple[str, ...]:
 def rollout(
     config: RunConfig,
     *,
-    plan: FloorPlan | None = None,
+    plan: Plan | None = None,
     predictor: MapPredictor | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> Iterator[Record]:

@@ -1,4 +1,4 @@
-"""``explog envs generate|preview``: write procedural floor plans and PNG previews of plans.
+"""``explog envs generate|preview|import``: procedural floor plans, PNG previews, grid maps.
 
 Both write atomically (a temporary name, then ``os.replace``) and refuse to replace an existing
 file unless ``--overwrite`` is given. A bad plan is one stderr line and exit code 2.
@@ -11,12 +11,22 @@ import os
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 
 from explog.app import app, handles_input_errors
 from explorer.errors import InputError
-from explorer.world.floorplan import FloorPlan, load_plan, parse_plan, plan_to_json
+from explorer.world.floorplan import FloorPlan, Plan, load_plan, parse_plan, plan_to_json
 from explorer.world.generator import KINDS, generate_plan
+from explorer.world.gridmap import (
+    GridPlan,
+    drop_slivers,
+    keep_component,
+    load_grid_source,
+    make_grid_plan,
+    outside_as_occupied,
+    write_ros_map,
+)
 from explorer.world.raster import GroundTruth, rasterize
 
 envs_app = typer.Typer(
@@ -59,8 +69,9 @@ def generate_env_file(
     return parse_plan(text, source=str(out))
 
 
-def render_preview(plan: FloorPlan, gt: GroundTruth, *, dpi: int = 100) -> bytes:
-    """PNG bytes: the ground-truth raster, the polygon, room labels and a 1 m scale bar."""
+def render_preview(plan: Plan, gt: GroundTruth, *, dpi: int = 100) -> bytes:
+    """PNG bytes: the ground-truth raster, the polygon (or wall segments of a grid map), room
+    labels and a 1 m scale bar."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -85,26 +96,34 @@ def render_preview(plan: FloorPlan, gt: GroundTruth, *, dpi: int = 100) -> bytes
         vmax=1.6,
         interpolation="nearest",
     )
-    closed = list(plan.verts) + [plan.verts[0]]
-    ax.plot([p[0] for p in closed], [p[1] for p in closed], color="tab:red", lw=0.6)
-    for name, boxes in plan.room_category.items():
-        for x1, y1, x2, y2 in boxes:
-            ax.text(
-                (x1 + x2) / 2,
-                (y1 + y2) / 2,
-                name.replace("_", " "),
-                ha="center",
-                va="center",
-                fontsize=7,
-                color="tab:blue",
-            )
+    if isinstance(plan, GridPlan):
+        from matplotlib.collections import LineCollection
+
+        seg = plan.segments()
+        ax.add_collection(LineCollection(seg.reshape(-1, 2, 2), colors="tab:red", linewidths=0.6))
+        rooms = f"{len(seg)} wall segments"
+    else:
+        closed = list(plan.verts) + [plan.verts[0]]
+        ax.plot([p[0] for p in closed], [p[1] for p in closed], color="tab:red", lw=0.6)
+        for name, boxes in plan.room_category.items():
+            for x1, y1, x2, y2 in boxes:
+                ax.text(
+                    (x1 + x2) / 2,
+                    (y1 + y2) / 2,
+                    name.replace("_", " "),
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="tab:blue",
+                )
+        rooms = f"{plan.room_num} rooms"
     x0, y0 = extent[0] + 0.15, extent[2] + 0.15
     ax.plot([x0, x0 + 1.0], [y0, y0], color="black", lw=2.5)
     ax.text(x0 + 0.5, y0 + 0.08, "1 m", ha="center", va="bottom", fontsize=7)
     free_m2 = float(gt.free.sum()) * g.resolution_m**2
     ax.set_title(
         f"{plan.plan_id}: {plan.bbox_max[0] - plan.bbox_min[0]:.1f} x "
-        f"{plan.bbox_max[1] - plan.bbox_min[1]:.1f} m, {plan.room_num} rooms, "
+        f"{plan.bbox_max[1] - plan.bbox_min[1]:.1f} m, {rooms}, "
         f"{free_m2:.0f} m2 free at {g.resolution_m} m",
         fontsize=8,
     )
@@ -122,7 +141,7 @@ def render_preview(plan: FloorPlan, gt: GroundTruth, *, dpi: int = 100) -> bytes
 def preview_env_file(
     plan_path: Path, out: Path, *, resolution_m: float = 0.1, overwrite: bool = False
 ) -> Path:
-    """Render ``plan_path`` (HouseExpo JSON) to a PNG at ``out``."""
+    """Render ``plan_path`` (HouseExpo JSON, grid plan or map_server YAML) to a PNG."""
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists; pass --overwrite to replace it")
     plan = load_plan(plan_path)
@@ -169,7 +188,7 @@ def generate_cmd(
 @envs_app.command("preview")
 @handles_input_errors
 def preview_cmd(
-    plan: Annotated[Path, typer.Argument(help="HouseExpo JSON floor plan.")],
+    plan: Annotated[Path, typer.Argument(help="HouseExpo JSON plan or map_server YAML.")],
     out: Annotated[Path, typer.Option(help="Output PNG file.")],
     resolution_m: Annotated[float, typer.Option(help="Ground-truth cell side in metres.")] = 0.1,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
@@ -177,3 +196,106 @@ def preview_cmd(
     """Render a plan's ground-truth raster, outline and rooms to a PNG."""
     preview_env_file(plan, out, resolution_m=resolution_m, overwrite=overwrite)
     print(f"wrote {out}")
+
+
+def import_grid(
+    source: Path,
+    out: Path,
+    *,
+    resolution_m: float | None = None,
+    free_value: float | None = None,
+    occupied_value: float | None = None,
+    outside_border: bool = False,
+    sliver_width_m: float | None = None,
+    keep_largest: bool = False,
+    start_xy_m: tuple[float, float] | None = None,
+    overwrite: bool = False,
+) -> GridPlan:
+    """Normalise a grid (YAML map, PGM/PNG image or ``.npy``) into a map_server pair at ``out``."""
+    if out.exists() and not overwrite:
+        raise InputError(f"{out} already exists; pass --overwrite to replace it")
+    plan = load_grid_source(
+        source, resolution_m=resolution_m, free_value=free_value, occupied_value=occupied_value
+    )
+    occ = np.asarray(plan.occupied, bool)
+    if outside_border:
+        occ = outside_as_occupied(occ)
+    if sliver_width_m is not None:
+        if not sliver_width_m > 0:
+            raise InputError(f"--drop-slivers-m must be > 0, got {sliver_width_m}")
+        occ = drop_slivers(occ, plan.resolution_m, sliver_width_m)
+    if keep_largest or start_xy_m is not None:
+        start_ij = None
+        if start_xy_m is not None:
+            start_ij = (
+                int(np.floor((start_xy_m[1] - plan.origin_m[1]) / plan.resolution_m)),
+                int(np.floor((start_xy_m[0] - plan.origin_m[0]) / plan.resolution_m)),
+            )
+        occ = keep_component(occ, start_ij)
+    result = make_grid_plan(
+        occ,
+        resolution_m=plan.resolution_m,
+        origin_m=plan.origin_m,
+        plan_id=out.stem,
+        source=str(source),
+    )
+    write_ros_map(result, out)
+    return result
+
+
+def _xy(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--start {text!r}: expected X,Y in metres, e.g. 1.5,2.0") from None
+    return (x, y)
+
+
+@envs_app.command("import")
+@handles_input_errors
+def import_cmd(
+    source: Annotated[Path, typer.Argument(help="map_server YAML, PGM/PNG image or .npy grid.")],
+    out: Annotated[Path, typer.Option(help="Output map_server YAML (a .pgm is written beside).")],
+    resolution_m: Annotated[
+        float | None, typer.Option(help="Cell side of an image or .npy grid in metres.")
+    ] = None,
+    free_value: Annotated[
+        float | None, typer.Option(help=".npy: value of free cells (default 254).")
+    ] = None,
+    occupied_value: Annotated[
+        float | None, typer.Option(help=".npy: value of occupied cells (checked to occur).")
+    ] = None,
+    outside_border: Annotated[
+        bool, typer.Option(help="Free space connected to the grid's border is outside.")
+    ] = False,
+    drop_slivers_m: Annotated[
+        float | None, typer.Option(help="Drop free slivers narrower than this (e.g. 0.4).")
+    ] = None,
+    keep_largest: Annotated[
+        bool, typer.Option(help="Keep only the largest connected free region.")
+    ] = False,
+    start: Annotated[
+        str | None, typer.Option(help="X,Y in metres: keep only the free region holding it.")
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
+) -> None:
+    """Normalise an occupancy grid into a ROS map_server pair that `explog run --env` takes."""
+    plan = import_grid(
+        source,
+        out,
+        resolution_m=resolution_m,
+        free_value=free_value,
+        occupied_value=occupied_value,
+        outside_border=outside_border,
+        sliver_width_m=drop_slivers_m,
+        keep_largest=keep_largest,
+        start_xy_m=_xy(start),
+        overwrite=overwrite,
+    )
+    h, w = plan.occupied.shape
+    print(
+        f"wrote {out} and {out.with_suffix('.pgm').name}: {w} x {h} cells at "
+        f"{plan.resolution_m} m, {plan.area_m2:.1f} m2 free, sha256 {plan.sha256[:12]}"
+    )

@@ -40,8 +40,21 @@ def dataset_build(
     samples_per_plan: Annotated[int, typer.Option(help="Crop pairs kept per plan.")] = 10,
     first_seed: Annotated[int, typer.Option(help="Seed of the first generated plan.")] = 100_000,
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
+    plans: Annotated[
+        Path | None,
+        typer.Option(
+            help="Explore every plan of this folder (HouseExpo JSON or map_server YAML) "
+            "instead of generated ones; all go to --plans-split."
+        ),
+    ] = None,
+    plans_split: Annotated[str, typer.Option(help="Split of the --plans plans.")] = "test",
+    runs_per_plan: Annotated[
+        int, typer.Option(help="Runs (seeds 0..) per --plans plan, for more crops.")
+    ] = 1,
 ) -> None:
-    """Explore generated plans with I_n and store one crop pair per frontier and step."""
+    """Explore plans with I_n and store crop pairs (frontier x step) for training and Table I.
+
+    With --plans, use e.g. --samples-per-plan 1000 to keep every crop of each run."""
     from explorer.training.builder import build_dataset
     from explorer.training.dataset import DatasetConfig, read_manifest
 
@@ -53,6 +66,9 @@ def dataset_build(
         val_plans=val_plans,
         test_plans=test_plans,
         samples_per_plan=samples_per_plan,
+        plans_dir=None if plans is None else str(plans),
+        plans_split=plans_split,
+        runs_per_plan=runs_per_plan,
     )
     manifest = build_dataset(config, workers=workers)
     print(f"{manifest}: {json.dumps(read_manifest(out)['totals'])}")

@@ -58,16 +58,43 @@ class DatasetConfig:
     """At most this many (input, target) pairs per plan, sampled uniformly."""
     crop_size: int = crops.CROP_SIZE
     """Side of the stored crops."""
+    plans_dir: str | None = None
+    """Explore the plans of this folder (HouseExpo JSON, grid-plan JSON or map_server YAML,
+    in file-name order) instead of generated ones; plan k is run with seed k."""
+    plans_split: str = "test"
+    """The split that every plan of ``plans_dir`` goes to."""
+    runs_per_plan: int = 1
+    """Runs (seeds) per plan of ``plans_dir``: run r of plan k has seed k * runs_per_plan + r."""
 
     def __post_init__(self) -> None:
+        if self.runs_per_plan < 1:
+            raise InputError(f"runs_per_plan must be >= 1, got {self.runs_per_plan}")
+        if self.plans_split not in SPLITS:
+            raise InputError(f"plans_split must be one of {', '.join(SPLITS)}")
+        if self.plans_dir is not None and not self.plan_paths():
+            raise InputError(
+                f"--plans {self.plans_dir}: no *.json, *.yaml or *.yml plan in that folder"
+            )
         for name in ("train_plans", "val_plans", "test_plans"):
             if getattr(self, name) < 0:
                 raise InputError(f"DatasetConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.samples_per_plan <= 0 or self.first_seed < 0:
             raise InputError("DatasetConfig.samples_per_plan must be > 0 and first_seed >= 0")
 
+    def plan_paths(self) -> list[Path]:
+        """Plan files of ``plans_dir`` in name order (empty without a folder)."""
+        if self.plans_dir is None:
+            return []
+        folder = Path(self.plans_dir)
+        if not folder.is_dir():
+            raise InputError(f"--plans {folder}: not a folder")
+        return sorted(p for p in folder.iterdir() if p.suffix.lower() in (".json", ".yaml", ".yml"))
+
     def plans(self) -> list[tuple[int, str]]:
         """(plan seed, split) of every plan, in order."""
+        if self.plans_dir is not None:
+            n = len(self.plan_paths()) * self.runs_per_plan
+            return [(k, self.plans_split) for k in range(n)]
         out: list[tuple[int, str]] = []
         seed = self.first_seed
         for split, n in zip(
@@ -165,16 +192,23 @@ def write_plan_file(path: Path, samples: PlanSamples, *, seed: int) -> None:
 
 
 def build_plan_samples(seed: int, split: str, config: DatasetConfig) -> dict[str, Any]:
-    """Explore generated plan ``seed`` with I_n, write its plan file; return its manifest row."""
+    """Explore plan ``seed`` (generated, or file ``seed // runs_per_plan`` of ``plans_dir``)
+    with I_n, write its plan file; return its manifest row."""
     from explorer.config import RunConfig
     from explorer.rollout import rollout
-    from explorer.world.floorplan import parse_plan
+    from explorer.world.floorplan import Plan, load_plan, parse_plan
     from explorer.world.generator import generate_plan_json
     from explorer.world.raster import rasterize
 
     t0 = time.perf_counter()
-    plan = parse_plan(generate_plan_json(seed), source=f"generated plan {seed}")
-    run = RunConfig(env_path=f"generated:{seed}", method="I_n", seed=seed)
+    plan: Plan
+    if config.plans_dir is not None:
+        source = config.plan_paths()[seed // config.runs_per_plan]
+        plan = load_plan(source)
+        run = RunConfig(env_path=str(source), method="I_n", seed=seed)
+    else:
+        plan = parse_plan(generate_plan_json(seed), source=f"generated plan {seed}")
+        run = RunConfig(env_path=f"generated:{seed}", method="I_n", seed=seed)
     truth = rasterize(plan, resolution_m=run.mapping.resolution_m, margin_m=run.mapping.margin_m)
     steps = (r for r in rollout(run, plan=plan) if isinstance(r, StepRecord))
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
@@ -187,7 +221,10 @@ def build_plan_samples(seed: int, split: str, config: DatasetConfig) -> dict[str
     )
     path = plan_file(config, seed, split)
     write_plan_file(path, samples, seed=seed)
-    return plan_row(path, seed, split, wall_s=time.perf_counter() - t0)
+    row = plan_row(path, seed, split, wall_s=time.perf_counter() - t0)
+    if config.plans_dir is not None:
+        row["plan"] = run.env_path
+    return row
 
 
 def plan_row(path: Path, seed: int, split: str, *, wall_s: float | None = None) -> dict[str, Any]:

@@ -6,12 +6,17 @@
 - :mod:`explorer.world.physics`: the pymunk world, the robot body and the depth camera.
 """
 
-from explorer.world.floorplan import FloorPlan, load_plan, parse_plan, plan_to_json
+from explorer.world.floorplan import FloorPlan, Plan, load_plan, parse_plan, plan_to_json
+from explorer.world.gridmap import GridPlan, load_grid_source, load_ros_map
 from explorer.world.physics import World, wrap_angle
 from explorer.world.raster import GroundTruth, rasterize
 
 __all__ = [
     "FloorPlan",
+    "GridPlan",
+    "Plan",
+    "load_grid_source",
+    "load_ros_map",
     "GroundTruth",
     "World",
     "load_plan",

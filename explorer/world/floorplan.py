@@ -19,6 +19,7 @@ import numpy as np
 
 from explorer.errors import InputError
 from explorer.paths import resolve_data_path
+from explorer.world.gridmap import GridPlan, is_grid_document, load_ros_map, parse_grid_document
 
 REQUIRED_KEYS = ("verts", "id", "room_category", "room_num", "bbox")
 """Top-level keys of a HouseExpo plan, in the order the dataset writes them."""
@@ -55,6 +56,10 @@ class FloorPlan:
     def area_m2(self) -> float:
         """Area of the free space (the polygon) in square metres."""
         return abs(_signed_area(self.verts))
+
+
+Plan = FloorPlan | GridPlan
+"""An environment: a HouseExpo polygon or an occupancy grid."""
 
 
 def _signed_area(verts: np.ndarray) -> float:
@@ -155,8 +160,9 @@ def _check_simple(verts: np.ndarray, source: str) -> None:
             )
 
 
-def parse_plan(text: str, *, source: str = "<string>") -> FloorPlan:
-    """Parse and validate HouseExpo JSON text. Raises InputError naming ``source``."""
+def parse_plan(text: str, *, source: str = "<string>") -> Plan:
+    """Parse and validate a plan's JSON text: a HouseExpo plan, or an occupancy-grid document
+    (:mod:`explorer.world.gridmap`). Raises InputError naming ``source``."""
     if not isinstance(text, str):
         raise InputError(f"{source}: a floor plan must be JSON text, got {type(text).__name__}")
     if not text.strip():
@@ -170,6 +176,8 @@ def parse_plan(text: str, *, source: str = "<string>") -> FloorPlan:
         ) from None
     if not isinstance(data, dict):
         raise InputError(f"{source}: a HouseExpo plan is a JSON object, got {type(data).__name__}")
+    if is_grid_document(data):
+        return parse_grid_document(data, text, source=source)
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
         raise InputError(
@@ -238,12 +246,15 @@ def parse_plan(text: str, *, source: str = "<string>") -> FloorPlan:
     )
 
 
-def load_plan(path: str | Path) -> FloorPlan:
-    """Read and validate a HouseExpo JSON file. A missing or unreadable file is an InputError.
+def load_plan(path: str | Path) -> Plan:
+    """Read and validate an environment: a HouseExpo JSON file, a grid plan's JSON, or a ROS
+    ``map_server`` YAML map. A missing or unreadable file is an InputError.
 
     A relative path that does not exist from the current folder is looked up in the project
     (the shipped ``datasets/environments/...`` plans; see :mod:`explorer.paths`)."""
     p = resolve_data_path(path)
+    if p.suffix.lower() in (".yaml", ".yml"):
+        return load_ros_map(p)
     if not p.exists():
         raise InputError(f"floor plan {p} not found; pass the path of a HouseExpo JSON file")
     if not p.is_file():

@@ -18,7 +18,8 @@ import numpy as np
 
 from explorer.errors import InputError
 from explorer.mapping.grid import GridGeometry
-from explorer.world.floorplan import FloorPlan
+from explorer.world.floorplan import FloorPlan, Plan
+from explorer.world.gridmap import GridPlan
 
 _MAX_CELLS = 200_000_000
 """Refuse grids larger than this (a resolution typo would otherwise exhaust memory)."""
@@ -139,15 +140,20 @@ def mark_segments(segments_m: np.ndarray, geometry: GridGeometry) -> np.ndarray:
     return out
 
 
-def rasterize(plan: FloorPlan, *, resolution_m: float = 0.1, margin_m: float = 0.5) -> GroundTruth:
-    """Ground truth of ``plan``: occupied = outside the polygon or touched by an edge.
+def rasterize(plan: Plan, *, resolution_m: float = 0.1, margin_m: float = 0.5) -> GroundTruth:
+    """Ground truth of ``plan``: occupied = outside the polygon or touched by an edge; for a
+    grid plan, the grid resampled with "occupied wins" (:mod:`explorer.world.gridmap`).
 
     Raises InputError for a non-positive resolution, a negative margin, or a plan that leaves
     no free cell at this resolution.
     """
-    geometry = plan_geometry(plan, resolution_m=resolution_m, margin_m=margin_m)
-    inside = fill_polygon(plan, geometry)
-    occupied = ~inside | mark_segments(plan.segments(), geometry)
+    if isinstance(plan, GridPlan):
+        geometry = plan.geometry(resolution_m=resolution_m, margin_m=margin_m)
+        occupied = plan.ground_truth_occupied(geometry)
+    else:
+        geometry = plan_geometry(plan, resolution_m=resolution_m, margin_m=margin_m)
+        inside = fill_polygon(plan, geometry)
+        occupied = ~inside | mark_segments(plan.segments(), geometry)
     if occupied.all():
         raise InputError(
             f"floor plan {plan.plan_id!r} has no free cell at resolution {resolution_m} m; "
