@@ -166,9 +166,15 @@ def test_sigint_during_a_real_run_leaves_an_interrupted_log(tmp_path: Path) -> N
         text=True,
     )
     deadline = time.time() + 60
-    while not (out / "run.mcap.partial").exists() and time.time() < deadline:
+    partial = out / "run.mcap.partial"
+    while not partial.exists() and time.time() < deadline:
         time.sleep(0.05)
-    time.sleep(1.0)  # some steps into the run
+    first = partial.stat().st_size if partial.exists() else 0
+    # Some steps into the run: the log has grown (a chunk is flushed per decision step). Waiting
+    # on the file, not the clock, keeps the test valid on a loaded machine.
+    while partial.exists() and partial.stat().st_size <= first + 4096 and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[:3000]

@@ -66,7 +66,9 @@ def generate_env_file(
     plan = generate_plan(seed, kind=kind, width_m=width_m, height_m=height_m, n_rooms=n_rooms)
     text = plan_to_json(plan) + "\n"
     _write_atomic(out, text.encode("utf-8"), overwrite=overwrite)
-    return parse_plan(text, source=str(out))
+    plan_read = parse_plan(text, source=str(out))
+    assert isinstance(plan_read, FloorPlan)  # generated text is HouseExpo, never a grid
+    return plan_read
 
 
 def render_preview(plan: Plan, gt: GroundTruth, *, dpi: int = 100) -> bytes:
@@ -100,7 +102,9 @@ def render_preview(plan: Plan, gt: GroundTruth, *, dpi: int = 100) -> bytes:
         from matplotlib.collections import LineCollection
 
         seg = plan.segments()
-        ax.add_collection(LineCollection(seg.reshape(-1, 2, 2), colors="tab:red", linewidths=0.6))
+        ax.add_collection(
+            LineCollection(list(seg.reshape(-1, 2, 2)), colors="tab:red", linewidths=0.6)
+        )
         rooms = f"{len(seg)} wall segments"
     else:
         closed = list(plan.verts) + [plan.verts[0]]

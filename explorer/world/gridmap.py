@@ -307,7 +307,8 @@ def _read_image(path: Path) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(path) as img:
+        with Image.open(path) as opened:
+            img: Image.Image = opened
             if img.mode in ("RGBA", "LA"):
                 img = img.convert("RGBA").convert("L")
             elif img.mode != "L":
