@@ -1,6 +1,6 @@
 """Run configuration: one frozen dataclass per component, composed into :class:`RunConfig`.
 
-Every default is the SPEC's. Validation lives in ``__post_init__`` and raises
+Every default is the method's (docs/method.md). Validation lives in ``__post_init__`` and raises
 :class:`explorer.errors.InputError` with a message naming the field and the bad value.
 Change a field with :func:`dataclasses.replace`.
 """
@@ -14,11 +14,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from explorer import registry
 from explorer.errors import InputError
 from explorer.paths import SHIPPED_WEIGHTS
-
-METHODS = ("I_n", "I_v", "I_m", "PI_v", "PI_var1", "PI_var2", "PI_m")
-PREDICTION_METHODS = ("PI_v", "PI_var1", "PI_var2", "PI_m")
 
 
 def _positive(obj: object, *names: str) -> None:
@@ -217,7 +215,8 @@ class RunConfig:
     env_path: str
     """HouseExpo-format JSON floor plan."""
     method: str = "I_m"
-    """Metric that chooses the goal: I_n, I_v, I_m, PI_v, PI_var1, PI_var2 or PI_m."""
+    """Metric that chooses the goal: I_n, I_v, I_m, PI_v, PI_var1, PI_var2, PI_m, or one
+    added with explorer.registry.register."""
     seed: int = 0
     """Run seed; every random stream derives from it through SeedSequence."""
     score_all: bool = False
@@ -229,14 +228,16 @@ class RunConfig:
     prediction: PredictionConfig = field(default_factory=PredictionConfig)
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise InputError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+        if self.method not in registry.names():
+            choices = ", ".join(registry.names())
+            raise InputError(f"unknown method {self.method!r}; choose one of {choices}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"RunConfig.seed must be a non-negative integer, got {self.seed!r}")
 
     @property
     def uses_prediction(self) -> bool:
-        return self.method in PREDICTION_METHODS or self.score_all
+        """Whether the run needs the prediction model (its method, or score_all)."""
+        return registry.get(self.method).needs_prediction or self.score_all
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -9,12 +9,13 @@ recorder stores them losslessly.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import StrEnum
 from typing import Any
 
 import numpy as np
 
+from explorer import registry
 from explorer.mapping.grid import GridGeometry
 
 RECORD_SCHEMA_VERSION = "1.1"
@@ -113,6 +114,82 @@ class PredictionSet:
             variance=np.zeros((0, area, area), np.float32),
         )
 
+    def on_grid(self, shape: tuple[int, int]) -> MergedPrediction:
+        """The patches averaged on an (H, W) map grid (patches sticking out are clipped).
+
+        The one patch-averaging function: the prediction map of the PI_* metrics
+        (:mod:`explorer.metrics.prediction_map`) and the viewers' display both use it.
+        """
+        h, w = shape
+        total = np.zeros((h, w), np.float64)
+        total_var = np.zeros((h, w), np.float64)
+        count = np.zeros((h, w), np.int32)
+        for (i0, j0), mean, var in zip(self.offsets_ij, self.mean, self.variance, strict=True):
+            a_i, a_j = mean.shape
+            r0, r1 = max(int(i0), 0), min(int(i0) + a_i, h)
+            c0, c1 = max(int(j0), 0), min(int(j0) + a_j, w)
+            if r0 >= r1 or c0 >= c1:
+                continue
+            src = (slice(r0 - int(i0), r1 - int(i0)), slice(c0 - int(j0), c1 - int(j0)))
+            total[r0:r1, c0:c1] += mean[src]
+            total_var[r0:r1, c0:c1] += var[src]
+            count[r0:r1, c0:c1] += 1
+        n = np.maximum(count, 1)
+        return MergedPrediction(mean=total / n, variance=total_var / n, count=count)
+
+
+@dataclass(frozen=True, eq=False)
+class MergedPrediction:
+    """A :class:`PredictionSet` on the map grid: each cell's mean over the patches covering it."""
+
+    mean: np.ndarray  # (H, W) float64 occupancy probability, 0 where no patch covers the cell
+    variance: np.ndarray  # (H, W) float64 MC variance, 0 where no patch covers the cell
+    count: np.ndarray  # (H, W) int32, patches covering the cell
+
+
+@dataclass(frozen=True)
+class StepTimings:
+    """Wall-clock seconds of one decision step's parts (not covered by determinism).
+
+    Logged on the timing channel as one entry per field, in field order; ``network_s`` is
+    None (and not logged) when the step ran no prediction.
+    """
+
+    frontiers_s: float = 0.0
+    """Frontier detection."""
+    network_s: float | None = None
+    """Map prediction (MC-dropout passes) at every frontier."""
+    layers_s: float = 0.0
+    """The map layers (and prediction map) the metrics read."""
+    planning_field_s: float = 0.0
+    """Passable map and distance field from the robot."""
+    viewpoints_s: float = 0.0
+    """Viewpoint sampling."""
+    metrics_s: float = 0.0
+    """Scoring every viewpoint with every metric of the run."""
+    planning_path_s: float = 0.0
+    """Goal choice, A* and path shortcutting."""
+    step_s: float = 0.0
+    """The whole decision step."""
+
+    def items(self) -> list[tuple[str, float]]:
+        """(name, seconds) of every measured part, in field order."""
+        out = []
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is not None:
+                out.append((f.name, float(value)))
+        return out
+
+    @staticmethod
+    def from_items(items: Mapping[str, float]) -> StepTimings:
+        """The inverse of :meth:`items`; ``KeyError`` naming an unknown entry."""
+        known = {f.name for f in fields(StepTimings)}
+        for name in items:
+            if name not in known:
+                raise KeyError(f"unknown timing entry {name!r}")
+        return StepTimings(**{name: float(v) for name, v in items.items()})
+
 
 @dataclass(frozen=True)
 class StepRecord:
@@ -129,7 +206,7 @@ class StepRecord:
     goal: Goal | None  # None on the final step (nothing left to explore)
     path_xy_m: np.ndarray  # (P, 2) float64 waypoints from the robot to the goal
     prediction: PredictionSet | None  # None when the run computes no prediction
-    timings_s: Mapping[str, float] = field(default_factory=dict)  # wall clock, not determinism
+    timings_s: StepTimings = field(default_factory=StepTimings)  # wall clock, not determinism
 
 
 @dataclass(frozen=True)
@@ -144,13 +221,51 @@ class ScanRecord:
 
 @dataclass(frozen=True)
 class RunStart:
-    """Written first: everything needed to interpret and reproduce the run."""
+    """Written first: everything needed to interpret and reproduce the run.
+
+    Besides the resolved configuration it carries, typed, every fact a sink needs to draw
+    the run (sinks never read ``config``); build it with :meth:`of`, which reads them from
+    the configuration in one place.
+    """
 
     config: Mapping[str, Any]  # RunConfig.to_dict()
     plan_json: str  # the floor plan file's text, verbatim
     geometry: GridGeometry  # placement of the map grid
     metrics: tuple[str, ...]  # metric names computed at every step
+    method: str  # the metric that chooses the goal
+    n_yaws: int  # yaw j of a viewpoint is 2*pi*j/n_yaws
+    robot_radius_m: float
+    fov_rad: float  # the camera's horizontal field of view
+    max_range_m: float  # the camera's range
+    display_names: Mapping[str, str]  # metric -> its notation (mathtext), for every metric
     record_schema_version: str = RECORD_SCHEMA_VERSION
+
+    @staticmethod
+    def of(
+        config: Mapping[str, Any],
+        *,
+        plan_json: str,
+        geometry: GridGeometry,
+        metrics: tuple[str, ...],
+        record_schema_version: str = RECORD_SCHEMA_VERSION,
+    ) -> RunStart:
+        """The RunStart of a resolved configuration (``RunConfig.to_dict()``).
+
+        ``KeyError``/``TypeError``/``ValueError`` when ``config`` lacks one of the facts.
+        """
+        return RunStart(
+            config=config,
+            plan_json=plan_json,
+            geometry=geometry,
+            metrics=tuple(metrics),
+            method=str(config["method"]),
+            n_yaws=int(config["planner"]["n_yaws"]),
+            robot_radius_m=float(config["robot"]["radius_m"]),
+            fov_rad=float(config["sensor"]["fov_rad"]),
+            max_range_m=float(config["sensor"]["max_range_m"]),
+            display_names={m: registry.display_name(m) for m in metrics},
+            record_schema_version=record_schema_version,
+        )
 
 
 class RunStatus(StrEnum):
@@ -176,3 +291,7 @@ class RunSummary:
     decision_steps: int
     path_length_m: float
     wall_time_s: float
+
+
+Record = RunStart | ScanRecord | StepRecord | RunSummary
+"""Everything a rollout yields and a recorder writes (the order is in the module docstring)."""

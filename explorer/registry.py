@@ -101,11 +101,18 @@ def display_name(name: str) -> str:
 
 
 def register(spec: MetricSpec) -> None:
-    """Add a metric at run time (it needs a ``beam_kernel``); replaces no shipped entry."""
+    """Add a metric at run time; replaces no shipped entry.
+
+    It brings its own ``beam_kernel`` (and no ``kernel_slot``) and casts beams
+    (``beam_map`` CURRENT or PREDICTION). Then ``RunConfig(method=spec.name)`` runs with it, and
+    ``score_all`` runs compute it too; analysis recomputes it where it is registered as well.
+    """
     if spec.name in SHIPPED_METRICS:
         raise ValueError(f"{spec.name} is a shipped metric and cannot be replaced")
     if spec.beam_kernel is None or spec.kernel_slot is not None:
         raise ValueError("a registered metric brings its own beam_kernel and no kernel_slot")
+    if spec.beam_map is BeamMap.NONE:
+        raise ValueError(f"{spec.name}: a metric with a beam_kernel casts beams (beam_map)")
     _REGISTRY[spec.name] = spec
 
 

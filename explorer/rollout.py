@@ -11,11 +11,13 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from explorer.config import METHODS, PREDICTION_METHODS, RunConfig
+from explorer import registry
+from explorer.config import RunConfig
 from explorer.env import ExplorationEnv, PathFollower
 from explorer.metrics.prediction_map import decision_layers
 from explorer.planning.decision import Decision, decide
@@ -24,15 +26,18 @@ from explorer.planning.paths import inflate, polyline_cells
 from explorer.records import (
     FrontierSet,
     PredictionSet,
+    Record,
     RunStart,
     RunStatus,
     RunSummary,
     ScanRecord,
     StepRecord,
+    StepTimings,
 )
 from explorer.world.floorplan import Plan, load_plan
 
-Record = RunStart | ScanRecord | StepRecord | RunSummary
+_CAP_SLACK_S = 1e-9
+"""Simulated time is a sum of scan periods: within this of the cap counts as at the cap."""
 
 
 class MapPredictor(Protocol):
@@ -51,12 +56,18 @@ class MapPredictor(Protocol):
 
 
 def metrics_for(config: RunConfig, *, with_prediction: bool) -> tuple[str, ...]:
-    """Metric names every step computes: the run's own, or (score_all) all it can compute."""
+    """Metric names every step computes: the run's own, or (score_all) every registered
+    metric it can compute, in registry order."""
     if not config.score_all:
         return (config.method,)
-    if with_prediction:
-        return METHODS
-    return tuple(m for m in METHODS if m not in PREDICTION_METHODS)
+    return tuple(
+        m for m in registry.names() if with_prediction or not registry.get(m).needs_prediction
+    )
+
+
+def at_time_cap(env: ExplorationEnv) -> bool:
+    """Whether the run's simulated time has reached ``planner.time_cap_s``."""
+    return env.sim_time_s >= env.config.planner.time_cap_s - _CAP_SLACK_S
 
 
 def rollout(
@@ -72,12 +83,11 @@ def rollout(
     plan = plan if plan is not None else load_plan(config.env_path)
     env = ExplorationEnv(config, plan)
     metrics = metrics_for(config, with_prediction=predictor is not None)
-    if config.method in PREDICTION_METHODS and predictor is None:
+    if registry.get(config.method).needs_prediction and predictor is None:
         raise ValueError(f"method {config.method} needs a predictor")
-    yield RunStart(
-        config=config.to_dict(), plan_json=plan.source_text, geometry=env.geometry, metrics=metrics
+    yield RunStart.of(
+        config.to_dict(), plan_json=plan.source_text, geometry=env.geometry, metrics=metrics
     )
-    cap = config.planner.time_cap_s
     status = RunStatus.FINISHED
     step = 0
     # Start: the footprint is already free; one full turn in place, scanning.
@@ -96,13 +106,12 @@ def rollout(
         if stop():
             status = RunStatus.INTERRUPTED
             break
-        if env.sim_time_s >= cap - 1e-9:
+        if at_time_cap(env):
             status = RunStatus.CAPPED
             break
-        t_step = time.perf_counter()
-        frontiers, decision, prediction, timings = _decide(env, config, metrics, predictor, step)
-        timings["step_s"] = time.perf_counter() - t_step
-        yield _step_record(env, step, frontiers, decision, prediction, timings)
+        planned = _decide(env, config, metrics, predictor, step)
+        yield _step_record(env, step, planned)
+        frontiers, decision = planned.frontiers, planned.decision
         goal = decision.goal
         if goal is None:
             break
@@ -131,7 +140,7 @@ def rollout(
                 if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
                     env.attempts[goal_cells[:, 0], goal_cells[:, 1]] += 1
                 break
-            if env.sim_time_s >= cap - 1e-9 or stop():
+            if at_time_cap(env) or stop():
                 break
             if env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].all():
                 break
@@ -151,15 +160,24 @@ def rollout(
     )
 
 
+@dataclass(frozen=True)
+class Planned:
+    """One decision step's result: what the planner saw and chose, and how long it took."""
+
+    frontiers: FrontierSet
+    decision: Decision
+    prediction: PredictionSet | None
+    timings_s: StepTimings
+
+
 def _decide(
     env: ExplorationEnv,
     config: RunConfig,
     metrics: Sequence[str],
     predictor: MapPredictor | None,
     step: int,
-) -> tuple[FrontierSet, Decision, PredictionSet | None, dict[str, float]]:
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
+) -> Planned:
+    t_step = t0 = time.perf_counter()
     excluded = env.attempts >= config.planner.max_goal_attempts
     pose = env.pose
     frontiers = detect_frontiers(
@@ -169,9 +187,10 @@ def _decide(
         min_cells=config.planner.min_frontier_cells,
         excluded=excluded,
     )
-    timings["frontiers_s"] = time.perf_counter() - t0
+    frontiers_s = time.perf_counter() - t0
     prediction = None
-    if predictor is not None and any(m in PREDICTION_METHODS for m in metrics):
+    network_s = None
+    if predictor is not None and any(registry.get(m).needs_prediction for m in metrics):
         t0 = time.perf_counter()
         prediction = predictor.predict(
             env.map.log_odds,
@@ -181,15 +200,25 @@ def _decide(
             step=step,
             n_samples=config.prediction.n_samples,
         )
-        timings["network_s"] = time.perf_counter() - t0
+        network_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     layers = decision_layers(env.map.log_odds, env.map.observed, prediction)
-    timings["layers_s"] = time.perf_counter() - t0
+    layers_s = time.perf_counter() - t0
     decision = decide(
         layers, frontiers, pose, env.geometry, config, metrics=metrics, rng=env.viewpoint_rng
     )
-    timings.update(decision.timings_s)
-    return frontiers, decision, prediction, timings
+    d = decision.timings_s
+    timings = StepTimings(
+        frontiers_s=frontiers_s,
+        network_s=network_s,
+        layers_s=layers_s,
+        planning_field_s=d.planning_field_s,
+        viewpoints_s=d.viewpoints_s,
+        metrics_s=d.metrics_s,
+        planning_path_s=d.planning_path_s,
+        step_s=time.perf_counter() - t_step,
+    )
+    return Planned(frontiers, decision, prediction, timings)
 
 
 def _look_at(
@@ -198,7 +227,7 @@ def _look_at(
     x, y = env.geometry.cell_center_m(centroid_ij[0], centroid_ij[1])
     pose = env.pose
     follower.goal_yaw_rad = math.atan2(y - pose.y_m, x - pose.x_m)
-    while not follower.done and env.sim_time_s < env.config.planner.time_cap_s - 1e-9:
+    while not follower.done and not at_time_cap(env):
         env.tick(follower)
         yield _scan_record(env, step)
 
@@ -265,14 +294,8 @@ def _scan_record(env: ExplorationEnv, step: int) -> ScanRecord:
     return ScanRecord(sim_time_s=env.sim_time_s, step=step, pose=env.pose, coverage=env.coverage)
 
 
-def _step_record(
-    env: ExplorationEnv,
-    step: int,
-    frontiers: FrontierSet,
-    decision: Decision,
-    prediction: PredictionSet | None,
-    timings: dict[str, float],
-) -> StepRecord:
+def _step_record(env: ExplorationEnv, step: int, planned: Planned) -> StepRecord:
+    decision = planned.decision
     return StepRecord(
         step=step,
         sim_time_s=env.sim_time_s,
@@ -280,10 +303,10 @@ def _step_record(
         pose=env.pose,
         log_odds=env.map.log_odds.copy(),
         observed=env.map.observed.copy(),
-        frontiers=frontiers,
+        frontiers=planned.frontiers,
         viewpoints=decision.viewpoints,
         goal=decision.goal,
         path_xy_m=decision.waypoints_xy_m,
-        prediction=prediction,
-        timings_s=timings,
+        prediction=planned.prediction,
+        timings_s=planned.timings_s,
     )

@@ -25,8 +25,8 @@ import sys
 from pathlib import Path
 from typing import IO, Any
 
-from explorer.records import ScanRecord
-from recorder.writer import Record, prepare_output
+from explorer.records import Record, ScanRecord
+from recorder.writer import prepare_output
 
 # Room in the pipe for a few steps (a step is ~50-100 KB), so a burst never waits on the child.
 PIPE_BYTES = 1 << 20

@@ -16,7 +16,6 @@ are not stored and read back as NaN.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -34,6 +33,7 @@ from explorer.records import (
     RunSummary,
     ScanRecord,
     StepRecord,
+    StepTimings,
     ViewpointSet,
 )
 from recorder import schema
@@ -300,7 +300,7 @@ def decode_step(
     log_odds: np.ndarray,
     observed: np.ndarray,
     prediction: PredictionSet | None,
-    timings_s: Mapping[str, float],
+    timings_s: StepTimings,
 ) -> StepRecord:
     """Rebuild the StepRecord from its step message and the step's other messages."""
     values = {m.metric: array_from_proto(m.values) for m in msg.metrics if m.HasField("values")}
@@ -337,7 +337,7 @@ def decode_step(
         goal=goal,
         path_xy_m=array_from_proto(msg.path_xy_m),
         prediction=prediction,
-        timings_s=dict(timings_s),
+        timings_s=timings_s,
     )
 
 
@@ -357,15 +357,35 @@ def decode_scan(msg: Any) -> ScanRecord:
     )
 
 
-def encode_timing(step: int, timings_s: Mapping[str, float]) -> Any:
+WALL_TIME = "wall_time_s"
+"""The one entry of the run's timing message (step -1): the rollout's wall time."""
+
+
+def encode_timing(step: int, timings_s: StepTimings) -> Any:
+    """A step's timing message: one entry per measured part (:meth:`StepTimings.items`)."""
     msg = schema.Timing(step=int(step))
     for name, seconds in timings_s.items():
-        msg.entries.add(name=str(name), seconds=float(seconds))
+        msg.entries.add(name=name, seconds=seconds)
     return msg
 
 
-def decode_timing(msg: Any) -> dict[str, float]:
-    return {e.name: e.seconds for e in msg.entries}
+def decode_timing(msg: Any) -> StepTimings:
+    try:
+        return StepTimings.from_items({e.name: e.seconds for e in msg.entries})
+    except KeyError as exc:
+        raise InputError(f"step {msg.step} timing message: {exc.args[0]}") from None
+
+
+def encode_wall_time(wall_time_s: float) -> Any:
+    """The run's timing message (step -1), written with the status."""
+    msg = schema.Timing(step=-1)
+    msg.entries.add(name=WALL_TIME, seconds=float(wall_time_s))
+    return msg
+
+
+def decode_wall_time(msg: Any) -> float:
+    """The wall time of a step -1 timing message (NaN if it has none)."""
+    return next((e.seconds for e in msg.entries if e.name == WALL_TIME), math.nan)
 
 
 def encode_status(summary: RunSummary) -> Any:

@@ -19,7 +19,6 @@ from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from explorer.mapping.grid import GridGeometry
-from explorer.metrics.prediction_map import average_patches
 from explorer.records import StepRecord
 from recorder.codec import display_grid, set_timestamp
 from recorder.topics import FRAME_ID, ROBOT_FRAME_ID, SENSOR_FRAME_ID
@@ -225,9 +224,9 @@ def prediction_display(step: StepRecord, shape: tuple[int, int]) -> tuple[np.nda
     the map (unknown cells inside a frontier's area; docs/method.md section 6), ``shown`` True
     there. Only those cells are ever stored, so a replay shows the same."""
     assert step.prediction is not None
-    mean, variance, count = average_patches(step.prediction, shape)
-    shown = (count > 0) & ~np.asarray(step.observed, dtype=bool)
-    return np.where(shown, mean, 0.0), np.where(shown, variance, 0.0), shown
+    merged = step.prediction.on_grid(shape)
+    shown = (merged.count > 0) & ~np.asarray(step.observed, dtype=bool)
+    return np.where(shown, merged.mean, 0.0), np.where(shown, merged.variance, 0.0), shown
 
 
 def _ramp_u8(t: np.ndarray) -> np.ndarray:

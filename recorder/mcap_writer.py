@@ -66,8 +66,6 @@ class McapSink:
         self._flush_every = flush_every_steps
         self._steps_since_flush = 0
         self._channels: dict[str, int] = {}
-        self._method = ""
-        self._n_yaws = 8
         self._start: RunStart | None = None
         self._last_ns = 0
         self._scans: list[ScanRecord] = []
@@ -115,12 +113,6 @@ class McapSink:
 
     def start(self, start: RunStart) -> None:
         self._start = start
-        self._method = str(start.config.get("method", ""))
-        self._n_yaws = int(dict(start.config.get("planner", {})).get("n_yaws", 8))
-        sensor = dict(start.config.get("sensor", {}))
-        self._fov_rad = float(sensor.get("fov_rad", 1.5707963267948966))
-        self._max_range_m = float(sensor.get("max_range_m", 5.0))
-        self._robot_radius_m = float(dict(start.config.get("robot", {})).get("radius_m", 0.2))
         self._writer.add_metadata(topics.METADATA_NAME, run_metadata(start))
         self._register_channels()
         self._file.flush()  # the metadata survives a kill before the first step
@@ -142,11 +134,12 @@ class McapSink:
         self._scans.clear()
 
     def step(self, step: StepRecord) -> None:
-        assert self._start is not None
+        start = self._start
+        assert start is not None, "RunStart comes first"
         self._write_scans()
         ns = codec.log_time_ns(step.sim_time_s)
         k = int(step.step)
-        geometry = self._start.geometry
+        geometry = start.geometry
         self._put(topics.TIMING, codec.encode_timing(k, step.timings_s), ns, k)
         self._put(topics.MAP, codec.encode_grid(step, geometry, ns), ns, k)
         # /robot/pose only at steps: /tf and /explog/scan carry the pose at the scan rate.
@@ -157,9 +150,9 @@ class McapSink:
         self._sensor_tf(ns, k)
         self._put(topics.PATH, display.path_message(step.path_xy_m, ns), ns, k)
         self._put(topics.FRONTIERS, display.frontiers_message(step, geometry, ns), ns, k)
-        viewpoints = display.viewpoints_message(step, self._method, self._n_yaws, ns)
+        viewpoints = display.viewpoints_message(step, start.method, start.n_yaws, ns)
         self._put(topics.VIEWPOINTS, viewpoints, ns, k)
-        fov = display.fov_message(self._fov_rad, self._max_range_m, self._robot_radius_m, ns)
+        fov = display.fov_message(start.fov_rad, start.max_range_m, start.robot_radius_m, ns)
         self._put(topics.FOV, fov, ns, k)
         if step.prediction is not None:
             prediction = codec.encode_prediction(k, step.prediction, step.observed)
@@ -176,8 +169,7 @@ class McapSink:
         self._write_scans()
         ns = max(self._last_ns, codec.log_time_ns(summary.exploration_time_s))
         self._put(topics.STATUS, codec.encode_status(summary), ns, 0)
-        wall = {"wall_time_s": float(summary.wall_time_s)}
-        self._put(topics.TIMING, codec.encode_timing(-1, wall), ns, 0)
+        self._put(topics.TIMING, codec.encode_wall_time(summary.wall_time_s), ns, 0)
         self.flush()
 
     def flush(self) -> None:

@@ -87,9 +87,9 @@ def run_metadata(start: RunStart) -> dict[str, str]:
     return {
         "record_schema_version": start.record_schema_version,
         "config": json.dumps(config),
-        "seed": str(config.get("seed", "")),
-        "method": str(config.get("method", "")),
-        "env_path": str(config.get("env_path", "")),
+        "seed": str(config["seed"]),
+        "method": start.method,
+        "env_path": str(config["env_path"]),
         "plan_json": start.plan_json,
         "geometry": json.dumps(start.geometry.to_dict()),
         "metrics": json.dumps(list(start.metrics)),

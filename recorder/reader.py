@@ -28,16 +28,22 @@ from explorer.mapping.grid import GridGeometry
 from explorer.records import (
     RECORD_SCHEMA_VERSION,
     PredictionSet,
+    Record,
     RunStart,
     RunSummary,
     ScanRecord,
     StepRecord,
+    StepTimings,
 )
 from recorder import codec, schema, topics
 
 _SUPPORTED_MAJOR = RECORD_SCHEMA_VERSION.split(".")[0]
 # What a cut-off file raises somewhere inside the last, incomplete record.
 _TRUNCATION_ERRORS = (McapError, CRCValidationError, struct.error, zstandard.ZstdError, EOFError)
+
+
+TRUNCATED = "truncated"
+""":attr:`LogData.status` of a log whose writer died before its status record."""
 
 
 @dataclass(frozen=True)
@@ -65,10 +71,11 @@ class LogData:
 
     @property
     def status(self) -> str:
-        """finished, capped or interrupted; "truncated" if no status record survived."""
-        return self.summary.status if self.summary is not None else "truncated"
+        """The run's :class:`~explorer.records.RunStatus`; ``TRUNCATED`` if no status record
+        survived."""
+        return self.summary.status if self.summary is not None else TRUNCATED
 
-    def records(self) -> Iterator[RunStart | ScanRecord | StepRecord | RunSummary]:
+    def records(self) -> Iterator[Record]:
         """The records in the order they were written (what a rollout yielded)."""
         yield self.start
         for kind, index in self._order:
@@ -85,8 +92,8 @@ def _start_from_metadata(path: Path, meta: Mapping[str, str]) -> RunStart:
             f"(reads {_SUPPORTED_MAJOR}.x); use the explog version that wrote it"
         )
     try:
-        return RunStart(
-            config=json.loads(meta["config"]),
+        return RunStart.of(
+            json.loads(meta["config"]),
             plan_json=meta["plan_json"],
             geometry=GridGeometry(**json.loads(meta["geometry"])),
             metrics=tuple(json.loads(meta["metrics"])),
@@ -106,7 +113,7 @@ class _Collector:
         self.counts: Counter[int] = Counter()
         self.grids: dict[int, Grid] = {}
         self.predictions: dict[int, Any] = {}  # explog.Prediction, decoded with its step's map
-        self.timings: dict[int, dict[str, float]] = {}
+        self.timings: dict[int, StepTimings] = {}
         self.step_msgs: list[Any] = []
         self.scans: list[ScanRecord] = []
         self.order: list[tuple[str, int]] = []
@@ -140,7 +147,7 @@ class _Collector:
         elif topic == topics.TIMING:
             msg = schema.Timing.FromString(data)
             if msg.step < 0:
-                self.wall_time_s = codec.decode_timing(msg).get("wall_time_s", float("nan"))
+                self.wall_time_s = codec.decode_wall_time(msg)
             else:
                 self.timings[msg.step] = codec.decode_timing(msg)
         elif topic == topics.STATUS:
@@ -159,7 +166,7 @@ class _Collector:
             prediction: PredictionSet | None = None
             if prediction_msg is not None:
                 prediction = codec.decode_prediction(prediction_msg, observed)
-            timings = self.timings.get(msg.step, {})
+            timings = self.timings.get(msg.step, StepTimings())
             index[k] = len(out)
             out.append(codec.decode_step(msg, log_odds, observed, prediction, timings))
         order = [

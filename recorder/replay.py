@@ -6,8 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from explorer.errors import InputError
-from explorer.records import RunStart, RunSummary, ScanRecord, StepRecord
 from recorder.reader import LogData, read_log
+from recorder.writer import dispatch
 
 
 def replay_to_rrd(log_path: Path, rrd_path: Path, *, overwrite: bool = False) -> LogData:
@@ -25,14 +25,7 @@ def replay_to_rrd(log_path: Path, rrd_path: Path, *, overwrite: bool = False) ->
     sink = RrdSink(partial, recording_name=rrd_path.stem)
     try:
         for record in log.records():
-            if isinstance(record, RunStart):
-                sink.start(record)
-            elif isinstance(record, ScanRecord):
-                sink.scan(record)
-            elif isinstance(record, StepRecord):
-                sink.step(record)
-            elif isinstance(record, RunSummary):
-                sink.summary(record)
+            dispatch(sink, record)
     except BaseException:
         sink.close()
         partial.unlink(missing_ok=True)

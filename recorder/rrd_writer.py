@@ -35,7 +35,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from explorer.mapping.grid import GridGeometry
-from explorer.records import Pose2D, RunStart, RunSummary, ScanRecord, StepRecord
+from explorer.records import Pose2D, RunStart, RunStatus, RunSummary, ScanRecord, StepRecord
 from recorder.codec import time_ns
 from recorder.display import PALETTE, display_metric, prediction_display, value_colors
 
@@ -133,11 +133,7 @@ class RrdSink:
         self._rec.set_log_tick_enabled(False)
         self._rec.save(path)
         self._rec.send_recording_name(recording_name)
-        self._geometry: GridGeometry | None = None
-        self._method = ""
-        self._n_yaws = 8
-        self._robot_radius_m = 0.2
-        self._metrics: tuple[str, ...] = ()
+        self._start: RunStart | None = None
         self._last_xy: tuple[float, float] | None = None
         self._segments = 0
         self._pending: list[tuple[int, int, float, float, float, float]] = []
@@ -148,25 +144,20 @@ class RrdSink:
         self._rec.set_time("sim_time", duration=np.timedelta64(time_ns(sim_time_s), "ns"))
 
     def start(self, start: RunStart) -> None:
-        cfg = dict(start.config)
-        self._geometry = start.geometry
-        self._method = str(cfg.get("method", ""))
-        self._n_yaws = int(dict(cfg.get("planner", {})).get("n_yaws", 8))
-        self._robot_radius_m = float(dict(cfg.get("robot", {})).get("radius_m", 0.2))
+        self._start = start
         rec = self._rec
         rec.send_blueprint(blueprint(start.geometry))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         orange = [[255, 140, 0]]
-        robot_style = rr.Points3D.from_fields(radii=[self._robot_radius_m], colors=orange)
+        robot_style = rr.Points3D.from_fields(radii=[start.robot_radius_m], colors=orange)
         rec.log("world/robot", robot_style, static=True)
         # Constant styles are static: colours given per call cost more than the data.
         rec.log("world/path", rr.LineStrips3D.from_fields(colors=_GREEN, radii=[0.03]), static=True)
         rec.log("world/goal", rr.Points3D.from_fields(colors=_RED, radii=[0.15]), static=True)
         rec.log("world/robot/heading", rr.Arrows3D.from_fields(colors=orange), static=True)
         rec.log("coverage", rr.SeriesLines(names="coverage"), static=True)
-        self._metrics = tuple(start.metrics)
         # One entity per plot, one series per scalar: a Rerun log call costs tens of us.
-        rec.log("metrics", rr.SeriesLines(names=list(self._metrics)), static=True)
+        rec.log("metrics", rr.SeriesLines(names=list(start.metrics)), static=True)
         rec.log("planner/goal", rr.SeriesLines(names=list(_GOAL_SERIES)), static=True)
         rec.log("planner/counts", rr.SeriesLines(names=["frontiers", "viewpoints"]), static=True)
         try:
@@ -224,8 +215,9 @@ class RrdSink:
         self._buffer_pose(scan.step, scan.sim_time_s, scan.pose, scan.coverage)
 
     def step(self, step: StepRecord) -> None:
-        assert self._geometry is not None
-        geometry, rec = self._geometry, self._rec
+        start = self._start
+        assert start is not None, "RunStart comes first"
+        geometry, rec = start.geometry, self._rec
         self._buffer_pose(step.step, step.sim_time_s, step.pose, step.coverage)
         if len(self._pending) >= _SCAN_BATCH:
             self._send_pending()
@@ -236,7 +228,7 @@ class RrdSink:
         strip = np.column_stack([path, np.full(len(path), 0.05)])
         rec.log("world/path", rr.LineStrips3D([strip]))
         self._frontiers(step, geometry)
-        self._viewpoints(step)
+        self._viewpoints(step, start)
         if step.prediction is not None:
             self._prediction(step, geometry)
         rec.log("planner/counts", rr.Scalars([step.frontiers.count, step.viewpoints.count]))
@@ -263,13 +255,13 @@ class RrdSink:
         colors = _u8(PALETTE[owner % len(PALETTE)])
         self._rec.log("world/frontiers", rr.Points3D(xyz, radii=radii, colors=colors))
 
-    def _viewpoints(self, step: StepRecord) -> None:
+    def _viewpoints(self, step: StepRecord, start: RunStart) -> None:
         vps, rec = step.viewpoints, self._rec
-        metric = display_metric(vps.values, self._method)
+        metric = display_metric(vps.values, start.method)
         values = vps.values[metric] if metric is not None else np.zeros(vps.count)
         yaw_idx = vps.yaw_index.get(metric) if metric is not None else None
         yaw = (
-            2 * np.pi * np.asarray(yaw_idx, dtype=np.float64) / self._n_yaws
+            2 * np.pi * np.asarray(yaw_idx, dtype=np.float64) / start.n_yaws
             if yaw_idx is not None
             else np.zeros(vps.count)
         )
@@ -298,7 +290,7 @@ class RrdSink:
         k = goal.viewpoint_index
         at_goal = [
             float(vps.values[m][k]) if m in vps.values and 0 <= k < vps.count else math.nan
-            for m in self._metrics
+            for m in start.metrics
         ]
         rec.log("metrics", rr.Scalars(at_goal))
         rec.log("planner/goal", rr.Scalars([goal.information, goal.utility, goal.path_cost_m]))
@@ -330,7 +322,9 @@ class RrdSink:
 
     def summary(self, summary: RunSummary) -> None:
         self._send_pending()
-        level = rr.TextLogLevel.INFO if summary.status == "finished" else rr.TextLogLevel.WARN
+        level = (
+            rr.TextLogLevel.INFO if summary.status is RunStatus.FINISHED else rr.TextLogLevel.WARN
+        )
         text = (
             f"run {summary.status}: exploration time {summary.exploration_time_s:.1f} s, "
             f"coverage {100 * summary.coverage:.1f}%, {summary.decision_steps} steps, "

@@ -23,14 +23,45 @@ from collections.abc import Callable
 from pathlib import Path
 from time import perf_counter
 from types import TracebackType
+from typing import Protocol
 
 from explorer.errors import InputError
-from explorer.records import Pose2D, RunStart, RunStatus, RunSummary, ScanRecord, StepRecord
+from explorer.records import (
+    Pose2D,
+    Record,
+    RunStart,
+    RunStatus,
+    RunSummary,
+    ScanRecord,
+    StepRecord,
+)
 from recorder.mcap_writer import McapSink
 
-Record = RunStart | ScanRecord | StepRecord | RunSummary
-
 PARTIAL = ".partial"
+
+
+class Sink(Protocol):
+    """What takes a run's records one kind at a time: the MCAP and Rerun sinks, RunWriter."""
+
+    def start(self, start: RunStart) -> None: ...
+    def scan(self, scan: ScanRecord) -> None: ...
+    def step(self, step: StepRecord) -> None: ...
+    def summary(self, summary: RunSummary) -> None: ...
+
+
+def dispatch(sink: Sink, record: Record) -> None:
+    """Hand ``record`` to the sink's method for its kind: the one dispatch on record types."""
+    match record:
+        case ScanRecord():  # the most frequent record first
+            sink.scan(record)
+        case StepRecord():
+            sink.step(record)
+        case RunStart():
+            sink.start(record)
+        case RunSummary():
+            sink.summary(record)
+        case _:
+            raise TypeError(f"cannot write a {type(record).__name__}")
 
 
 class RunWriter:
@@ -79,47 +110,56 @@ class RunWriter:
 
     def write(self, record: Record) -> None:
         """Write one record. RunStart must come first and RunSummary last."""
+        dispatch(self, record)
+
+    def _require_open(self) -> None:
         if self._closed or self._summary is not None:
             raise ValueError("RunWriter is closed" if self._closed else "record after RunSummary")
-        if isinstance(record, ScanRecord):  # the most frequent record first
-            self._require_start(record)
-            self._seen(record.sim_time_s, record.coverage, record.pose)
-            t0 = perf_counter()
-            self._mcap.scan(record)
-            t1 = perf_counter()
-            self.mcap_s += t1 - t0
-            if self._rrd is not None:
-                self._rrd.scan(record)
-                self.rrd_s += perf_counter() - t1
-        elif isinstance(record, StepRecord):
-            self._require_start(record)
-            if record.step <= self._last_step:
-                raise ValueError(f"step {record.step} follows step {self._last_step}")
-            self._last_step = record.step
-            self._steps += 1
-            self._seen(record.sim_time_s, record.coverage, record.pose)
-            t0 = perf_counter()
-            self._mcap.step(record)
-            t1 = perf_counter()
-            self.mcap_s += t1 - t0
-            if self._rrd is not None:
-                self._rrd.step(record)
-                self.rrd_s += perf_counter() - t1
-        elif isinstance(record, RunStart):
-            if self._started:
-                raise ValueError("RunStart written twice")
-            self._started = True
-            self._mcap.start(record)
-            if self._rrd is not None:
-                self._rrd.start(record)
-        elif isinstance(record, RunSummary):
-            self._require_start(record)
-            self._summary = record
-            self._mcap.summary(record)
-            if self._rrd is not None:
-                self._rrd.summary(record)
-        else:
-            raise TypeError(f"cannot write a {type(record).__name__}")
+
+    def scan(self, scan: ScanRecord) -> None:
+        self._require_open()
+        self._require_start(scan)
+        self._seen(scan.sim_time_s, scan.coverage, scan.pose)
+        t0 = perf_counter()
+        self._mcap.scan(scan)
+        t1 = perf_counter()
+        self.mcap_s += t1 - t0
+        if self._rrd is not None:
+            self._rrd.scan(scan)
+            self.rrd_s += perf_counter() - t1
+
+    def step(self, step: StepRecord) -> None:
+        self._require_open()
+        self._require_start(step)
+        if step.step <= self._last_step:
+            raise ValueError(f"step {step.step} follows step {self._last_step}")
+        self._last_step = step.step
+        self._steps += 1
+        self._seen(step.sim_time_s, step.coverage, step.pose)
+        t0 = perf_counter()
+        self._mcap.step(step)
+        t1 = perf_counter()
+        self.mcap_s += t1 - t0
+        if self._rrd is not None:
+            self._rrd.step(step)
+            self.rrd_s += perf_counter() - t1
+
+    def start(self, start: RunStart) -> None:
+        self._require_open()
+        if self._started:
+            raise ValueError("RunStart written twice")
+        self._started = True
+        self._mcap.start(start)
+        if self._rrd is not None:
+            self._rrd.start(start)
+
+    def summary(self, summary: RunSummary) -> None:
+        self._require_open()
+        self._require_start(summary)
+        self._summary = summary
+        self._mcap.summary(summary)
+        if self._rrd is not None:
+            self._rrd.summary(summary)
 
     def _require_start(self, record: Record) -> None:
         if not self._started:

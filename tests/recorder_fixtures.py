@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from explorer.config import METHODS, MappingConfig, RunConfig
+from explorer.config import MappingConfig, RunConfig
 from explorer.mapping.grid import GridGeometry
 from explorer.records import (
     FrontierSet,
@@ -21,11 +21,14 @@ from explorer.records import (
     Pose2D,
     PredictionSet,
     RunStart,
+    RunStatus,
     RunSummary,
     ScanRecord,
     StepRecord,
+    StepTimings,
     ViewpointSet,
 )
+from explorer.registry import SHIPPED_METRICS as METHODS
 from recorder.codec import kept_cells
 
 PLAN = {
@@ -110,7 +113,7 @@ def make_run(
     n_steps: int = 6,
     scans_per_step: int = 5,
     prediction: bool = True,
-    status: str = "finished",
+    status: RunStatus = RunStatus.FINISHED,
     timing_seed: int | None = None,
 ) -> list[RunStart | ScanRecord | StepRecord | RunSummary]:
     """Records of one synthetic run. Same seed, same records, except the timings, which come
@@ -119,8 +122,8 @@ def make_run(
     clock = np.random.default_rng(timing_seed)
     config = RunConfig(env_path="synthetic.json", method="I_m", seed=seed, score_all=True)
     mapping = config.mapping
-    start = RunStart(
-        config=config.to_dict(),
+    start = RunStart.of(
+        config.to_dict(),
         plan_json=json.dumps(PLAN, indent=1),
         geometry=GEOMETRY,
         metrics=METHODS,
@@ -169,10 +172,10 @@ def make_run(
             mean = rng.random((f, 80, 80), dtype=np.float32)
             var = (mean * (1 - mean) * rng.random((f, 80, 80), dtype=np.float32)).astype(np.float32)
             pred = PredictionSet(offsets_ij=offsets, mean=mean, variance=var)
-        timings = {
-            "frontiers_s": float(clock.gamma(2, 0.002)),
-            "metrics_s": float(clock.gamma(2, 0.05)),
-        }
+        timings = StepTimings(
+            frontiers_s=float(clock.gamma(2, 0.002)),
+            metrics_s=float(clock.gamma(2, 0.05)),
+        )
         records.append(
             StepRecord(
                 step=k,
@@ -243,7 +246,7 @@ def assert_steps_equal(a: StepRecord, b: StepRecord, *, timings: bool = True) ->
                 or (np.isnan(rest_y).all())
             )
     if timings:
-        assert dict(a.timings_s) == dict(b.timings_s)
+        assert a.timings_s == b.timings_s
 
 
 def _bits(x: float) -> bytes:

@@ -57,20 +57,53 @@ def test_mcap_and_rerun_only_in_recorder() -> None:
             assert not tops & {"mcap", "mcap_protobuf", "rerun"}, path
 
 
+RECORDER_MAY_IMPORT = {
+    "explorer.records",  # the record types: everything a sink needs is in them
+    "explorer.registry",  # the metric list (numba-free)
+    "explorer.errors",
+    "explorer.mapping.grid",  # GridGeometry, a field of RunStart (numba-free)
+}
+
+
 def test_recorder_uses_only_explorer_record_types() -> None:
-    allowed = {
-        "explorer.records",
-        "explorer.mapping.grid",
-        "explorer.errors",
-        "explorer.config",
-        "explorer.metrics.prediction_map",  # pure numpy: patches onto the grid, for display
-    }
+    seen: set[str] = set()
     for path, names in _imports("recorder").items():
         tops = {_top(n) for n in names}
         assert not tops & {"analysis", "explog"}, path
+        assert "explorer" not in names, path  # `import explorer` would hide what is used
         for n in names:
             if _top(n) == "explorer":
-                assert n in allowed, (path, n)
+                assert n in RECORDER_MAY_IMPORT, (path, n)
+                seen.add(n)
+    assert "explorer.records" in seen
+
+
+def test_recorder_loads_no_numba_and_no_torch() -> None:
+    """Every recorder module, imported in a fresh interpreter, loads neither (nor explorer's
+    compiled modules)."""
+    import json
+    import subprocess
+    import sys
+
+    modules = sorted(
+        p.relative_to(ROOT).with_suffix("").as_posix().replace("/", ".").removesuffix(".__init__")
+        for p in (ROOT / "recorder").rglob("*.py")
+        if not p.name.endswith("_pb2.py") and p.name != "__main__.py"
+    )
+    code = (
+        "import importlib, json, sys\n"
+        f"for m in {modules!r}: importlib.import_module(m)\n"
+        "print(json.dumps(sorted(sys.modules)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=False
+    )
+    assert out.returncode == 0, out.stderr
+    loaded = set(json.loads(out.stdout))
+    assert "recorder.rrd_writer" in loaded and "recorder.mcap_writer" in loaded
+    assert not {m for m in loaded if _top(m) in ("numba", "torch")}
+    ours = {m for m in loaded if _top(m) == "explorer"}
+    assert ours <= RECORDER_MAY_IMPORT | {"explorer", "explorer.mapping"}, ours
 
 
 def test_polars_only_in_analysis() -> None:

@@ -15,7 +15,6 @@ from typer.testing import CliRunner
 from explog.app import app
 from explog.commands import logs
 from explorer.errors import InputError
-from explorer.metrics.prediction_map import average_patches
 from explorer.records import PredictionSet
 from recorder import RunWriter, read_log, replay_to_rrd
 from recorder.rrd_writer import occupancy_u8
@@ -66,8 +65,8 @@ def test_prediction_layers_average_overlaps_and_clip_to_the_map() -> None:
     mean = np.stack([np.full((4, 4), 0.2), np.full((4, 4), 0.6)]).astype(np.float32)
     var = np.stack([np.full((4, 4), 0.01), np.full((4, 4), 0.03)]).astype(np.float32)
     offsets = np.array([[0, 0], [2, -2]], np.int32)  # the second patch hangs off the left edge
-    m, v, count = average_patches(PredictionSet(offsets, mean, var), (6, 6))
-    covered = count > 0
+    merged = PredictionSet(offsets, mean, var).on_grid((6, 6))
+    m, v, covered = merged.mean, merged.variance, merged.count > 0
     assert covered.sum() == 16 + 8 - 4  # overlap counted once
     assert math.isclose(m[1, 1], 0.2, rel_tol=1e-6) and math.isclose(m[3, 1], 0.4, rel_tol=1e-6)
     assert math.isclose(m[5, 0], 0.6, rel_tol=1e-6) and math.isclose(v[3, 0], 0.02, rel_tol=1e-6)

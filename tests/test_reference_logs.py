@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from analysis.recompute import recompute_log
-from explorer.config import METHODS
+from explorer.registry import SHIPPED_METRICS
 from recorder import read_log
 
 LOGS = Path(__file__).resolve().parents[1] / "datasets" / "reference_logs"
@@ -19,7 +19,7 @@ def test_every_logged_metric_value_recomputes_offline(name: str) -> None:
     assert log.status == "finished" and not log.truncated
     checks = recompute_log(log)
     assert checks, "no viewpoints to check"
-    expected = set(METHODS) if "_all" in name else {log.start.config["method"]}
+    expected = set(SHIPPED_METRICS) if "_all" in name else {log.start.config["method"]}
     assert {c.metric for c in checks} == expected
     for c in checks:
         # Bit for bit on the machine that wrote the log; 1e-9 leaves room for another libm.

@@ -10,11 +10,11 @@ import pytest
 import torch
 
 from explog.commands.run import build_config, run_experiment
-from explorer.config import PREDICTION_METHODS
 from explorer.prediction.infer import Predictor
 from explorer.prediction.model import ModelConfig, UNet, initialize
 from explorer.prediction.weights import save_weights
 from explorer.records import StepRecord
+from explorer.registry import SHIPPED_METRICS, get
 from explorer.rollout import rollout
 from recorder import read_log
 
@@ -30,7 +30,7 @@ def tiny_weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-@pytest.mark.parametrize("method", PREDICTION_METHODS)
+@pytest.mark.parametrize("method", [m for m in SHIPPED_METRICS if get(m).needs_prediction])
 def test_prediction_methods_explore_to_the_end(
     two_rooms_path: Path, tiny_weights: Path, method: str
 ) -> None:

@@ -15,9 +15,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from explorer.config import RunConfig
-from explorer.records import RunSummary, StepRecord
+from explorer.records import RunSummary, StepRecord, StepTimings
 
-PLANNING_KEYS = ("frontiers_s", "layers_s", "planning_field_s", "viewpoints_s", "planning_path_s")
+
+def planning_s(t: StepTimings) -> float:
+    """Everything of a step but the network and the metrics: frontiers, layers, paths."""
+    return t.frontiers_s + t.layers_s + t.planning_field_s + t.viewpoints_s + t.planning_path_s
 
 
 @dataclass(frozen=True)
@@ -81,13 +84,14 @@ def step_breakdown(config: RunConfig) -> StepBreakdown:
     def med(values: list[float]) -> float:
         return statistics.median(values) if values else 0.0
 
-    totals = [s.timings_s.get("step_s", 0.0) + log for s, log in zip(steps, logging, strict=True)]
+    totals = [s.timings_s.step_s + log for s, log in zip(steps, logging, strict=True)]
     return StepBreakdown(
         steps=len(steps),
         step_s=med(totals),
-        network_s=med([s.timings_s.get("network_s", 0.0) for s in steps]),
-        metrics_s=med([s.timings_s.get("metrics_s", 0.0) for s in steps]),
-        planning_s=med([sum(s.timings_s.get(k, 0.0) for k in PLANNING_KEYS) for s in steps]),
+        # A step without prediction spent no time in the network.
+        network_s=med([s.timings_s.network_s or 0.0 for s in steps]),
+        metrics_s=med([s.timings_s.metrics_s for s in steps]),
+        planning_s=med([planning_s(s.timings_s) for s in steps]),
         logging_s=med(logging),
         max_step_s=max(totals) if totals else 0.0,
         summary=summary,

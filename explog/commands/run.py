@@ -13,7 +13,7 @@ import typer
 from explog.app import app, handles_input_errors
 from explorer.config import RunConfig, with_values
 from explorer.paths import resolve_data_path
-from explorer.records import RunSummary, StepRecord
+from explorer.records import RunStatus, RunSummary, StepRecord
 
 
 @dataclass(frozen=True)
@@ -160,5 +160,5 @@ def run_command(ctx: typer.Context) -> None:
         print(f"explog: interrupted; {out / (name + '.mcap')} closed", file=sys.stderr)
         raise typer.Exit(code=130) from None
     print(format_summary(result))
-    if result.summary.status == "interrupted":  # SIGINT/SIGTERM: stopped cleanly, log closed
+    if result.summary.status is RunStatus.INTERRUPTED:  # SIGINT/SIGTERM: stopped cleanly, log closed
         raise typer.Exit(code=130)

@@ -2,9 +2,11 @@
 
 Everything here works on flat arrays; :mod:`explorer.metrics` owns the public API, the input
 checks and the layout of the per-cell feature table. The kernels run on one core: a run gets
-its parallelism from processes (SPEC section 9), and ``nogil`` lets a caller use threads.
+its parallelism from processes (docs/method.md section 9), and ``nogil`` lets a caller use
+threads.
 
-Uniform FSMI of one beam (SPEC section 5) in O(n) with the prefix sums ``D_j = sum_{m<=j} C_m``:
+Uniform FSMI of one beam (docs/method.md section 5) in O(n) with the prefix sums
+``D_j = sum_{m<=j} C_m``:
 ``MI = 1/(2H+1) * sum_{k=1}^{n+1} P(e_k) * (D(k+H) - D(k-H-1))``, where D is extended by
 ``D(j) = 0`` for ``j <= 0`` and ``D(j) = D_{n+1} + (j-n-1) C_{n+1}`` for ``j > n+1`` (that is
 ``C_m = 0`` for ``m <= 0`` and ``C_m = C_{n+1}`` for ``m > n+1``).
@@ -13,6 +15,7 @@ Uniform FSMI of one beam (SPEC section 5) in O(n) with the prefix sums ``D_j = s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numba as nb
 import numpy as np
@@ -194,3 +197,54 @@ def evaluate_rays(
                     acc += ray_val[slot, windows[yaw, b]]
                 out[slot, pos, yaw] = acc
     return visits
+
+
+@nb.njit(nogil=True)
+def evaluate_rays_with(
+    beam_kernel: Callable[[np.ndarray, np.ndarray, int], float],
+    feat: np.ndarray,
+    height: int,
+    width: int,
+    positions_uv: np.ndarray,
+    dir_u: np.ndarray,
+    dir_v: np.ndarray,
+    max_t: float,
+    windows: np.ndarray,
+    stop_col: int,
+    out: np.ndarray,
+) -> None:
+    """One registered metric's values through its own ``beam_kernel(feat, idx, n) -> float``.
+
+    Traces every ray with the same :func:`~explorer.mapping.raycast.traverse` as
+    :func:`evaluate_rays`; a beam's cells are those after the sensor's own cell, ending at
+    (and including) the first cell whose ``feat[:, stop_col]`` is non-zero when ``stop_col``
+    >= 0. Each yaw's value is the sum of its window of ray values; out: (P, n_yaws) float64.
+    Numba compiles this once per distinct ``beam_kernel`` (not cached on disk).
+    """
+    n_rays = dir_u.shape[0]
+    n_yaws, n_beams = windows.shape
+    cap = 2 * int(math.ceil(max_t)) + 4
+    cell_i = np.empty(cap, np.int64)
+    cell_j = np.empty(cap, np.int64)
+    idx = np.empty(cap, np.int64)
+    ray_val = np.zeros(n_rays)
+    for pos in range(positions_uv.shape[0]):
+        u0 = positions_uv[pos, 0]
+        v0 = positions_uv[pos, 1]
+        for ray in range(n_rays):
+            n_listed = traverse(
+                u0, v0, dir_u[ray], dir_v[ray], max_t, height, width, cell_i, cell_j
+            )
+            n = 0
+            for k in range(1, n_listed):
+                cell = cell_i[k] * width + cell_j[k]
+                idx[n] = cell
+                n += 1
+                if stop_col >= 0 and feat[cell, stop_col] != 0.0:
+                    break
+            ray_val[ray] = beam_kernel(feat, idx, n)
+        for yaw in range(n_yaws):
+            acc = 0.0
+            for b in range(n_beams):
+                acc += ray_val[windows[yaw, b]]
+            out[pos, yaw] = acc

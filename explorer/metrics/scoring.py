@@ -1,8 +1,11 @@
-"""The seven information metrics of SPEC section 5: beam-level functions and viewpoint scoring.
+"""The information metrics of docs/method.md section 5: beam-level functions, viewpoint scoring.
 
 Pure functions of arrays. :class:`MapLayers` holds everything the metrics read (built once per
 decision step), :class:`BeamModel` the camera and FSMI constants, and :func:`evaluate_positions`
-scores every (position, yaw) viewpoint of a step in one compiled pass.
+scores every (position, yaw) viewpoint of a step in one compiled pass. Which metrics exist,
+what each needs and which row of the fused kernel computes it is :mod:`explorer.registry`; a
+metric registered there with its own ``beam_kernel`` is computed by
+:func:`explorer.metrics.kernels.evaluate_rays_with`, one compiled pass per such metric.
 
 Speed: beam k of yaw ``2*pi*j/n_yaws`` points at ``yaw - fov/2 + (k + 0.5) fov/n`` (see
 :func:`explorer.mapping.raycast.beam_angles`). When the full circle holds a whole number N of beam
@@ -28,36 +31,49 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from explorer import registry
 from explorer.errors import InputError
 from explorer.mapping.raycast import beam_angles
 from explorer.metrics import kernels as K
+from explorer.registry import BeamMap, MetricSpec
 
 if TYPE_CHECKING:
     from explorer.config import MappingConfig, PlannerConfig, SensorConfig
 
-METRICS = ("I_n", "I_v", "I_m", "PI_v", "PI_var1", "PI_var2", "PI_m")
+METRICS: tuple[str, ...] = registry.SHIPPED_METRICS
+"""The seven metrics of the paper, in its order (every registered one: ``registry.names()``)."""
 
-_SLOT = {
-    "I_v": K.S_I_V,
-    "PI_v": K.S_PI_V,
-    "PI_var1": K.S_PI_VAR1,
-    "PI_var2": K.S_PI_VAR2,
-    "I_m": K.S_I_M,
-    "PI_m": K.S_PI_M,
-}
-_NEEDS_PRED_PROB = ("PI_v", "PI_var2", "PI_m")
-_NEEDS_PRED_VAR = ("PI_var1", "PI_var2")
+_FSMI_SLOTS = (K.S_I_M, K.S_PI_M)  # the rows that read the FSMI feature columns
+_VARIANCE_SLOTS = (K.S_PI_VAR1, K.S_PI_VAR2)  # the rows that read Var(M^p)
+
+
+def _needs_pred_prob(spec: MetricSpec) -> bool:
+    """Cast in the prediction map, or (own kernel) reading the prediction."""
+    return spec.beam_map is BeamMap.PREDICTION or (
+        spec.beam_kernel is not None and spec.needs_prediction
+    )
+
+
+def _needs_pred_var(spec: MetricSpec) -> bool:
+    return spec.kernel_slot in _VARIANCE_SLOTS or (
+        spec.beam_kernel is not None and spec.needs_prediction
+    )
+
+
+def _needs_fsmi_columns(spec: MetricSpec) -> bool:
+    """The FSMI columns cost two logs per cell: only for FSMI rows and own kernels."""
+    return spec.kernel_slot in _FSMI_SLOTS or spec.beam_kernel is not None
 
 
 def kl_term(delta: float, r: float) -> float:
-    """f(delta, r) of SPEC section 5 (= KL(Bern(p') || Bern(p)), p = r/(1+r))."""
+    """f(delta, r) of docs/method.md section 5 (= KL(Bern(p') || Bern(p)), p = r/(1+r))."""
     return float(K.kl_term(float(delta), float(r)))
 
 
 def uniform_fsmi_beam(
     q: np.ndarray, o: np.ndarray, delta_occ: float, delta_free: float, H: int
 ) -> float:
-    """Uniform FSMI of one beam through cells 1..n (SPEC section 5).
+    """Uniform FSMI of one beam through cells 1..n (docs/method.md section 5).
 
     q: (n,) termination probabilities (o for I_m, o^p for PI_m); o: (n,) current-map
     probabilities, both in beam order. The no-hit event P(e_{n+1}) is included.
@@ -130,7 +146,7 @@ class MapLayers:
 
 @dataclass(frozen=True)
 class BeamModel:
-    """The camera as the metrics see it, and the FSMI constants (defaults: SPEC's)."""
+    """The camera as the metrics see it, and the FSMI constants (defaults: the method's)."""
 
     fov_rad: float = math.pi / 2
     """Horizontal field of view."""
@@ -219,18 +235,23 @@ def ray_plan(model: BeamModel, *, reuse: bool = True) -> RayPlan:
     return RayPlan(angles, windows, True)
 
 
-def _check_metrics(layers: MapLayers, metrics: Sequence[str]) -> None:
+def _specs(layers: MapLayers, metrics: Sequence[str]) -> list[MetricSpec]:
+    """The registry entries of ``metrics``; ValueError for an unknown one or a missing layer."""
+    specs = []
     for name in metrics:
-        if name not in METRICS:
-            raise ValueError(f"unknown metric {name!r}; choose from {', '.join(METRICS)}")
-        if name in _NEEDS_PRED_PROB and layers.pred_prob is None:
+        if name not in registry.names():
+            raise ValueError(f"unknown metric {name!r}; choose from {', '.join(registry.names())}")
+        spec = registry.get(name)
+        if _needs_pred_prob(spec) and layers.pred_prob is None:
             raise ValueError(f"metric {name} needs MapLayers.pred_prob (a prediction map)")
-        if name in _NEEDS_PRED_VAR and layers.pred_var is None:
+        if _needs_pred_var(spec) and layers.pred_var is None:
             raise ValueError(f"metric {name} needs MapLayers.pred_var (a variance map)")
+        specs.append(spec)
+    return specs
 
 
-def _feature_table(layers: MapLayers, model: BeamModel, metrics: Sequence[str]) -> np.ndarray:
-    """(H*W, N_FEATURES) float64 per-cell inputs of the kernel (see metrics_kernels)."""
+def _feature_table(layers: MapLayers, model: BeamModel, specs: Sequence[MetricSpec]) -> np.ndarray:
+    """(H*W, N_FEATURES) float64 per-cell inputs of the kernels (columns: see kernels.F_*)."""
     feat = np.zeros((layers.prob.size, K.N_FEATURES))
     feat[:, K.F_UNKNOWN] = layers.unknown.ravel()
     feat[:, K.F_STOP_CUR] = layers.occupied.ravel()
@@ -239,7 +260,7 @@ def _feature_table(layers: MapLayers, model: BeamModel, metrics: Sequence[str]) 
         feat[:, K.F_Q_PRED] = np.clip(layers.pred_prob.ravel(), K.P_CLAMP, 1.0 - K.P_CLAMP)
     if layers.pred_var is not None:
         feat[:, K.F_VAR] = layers.pred_var.ravel()
-    if "I_m" in metrics or "PI_m" in metrics:
+    if any(_needs_fsmi_columns(spec) for spec in specs):
         o = np.clip(layers.prob.ravel(), K.P_CLAMP, 1.0 - K.P_CLAMP)
         r = o / (1.0 - o)
         feat[:, K.F_Q_CUR] = o
@@ -266,45 +287,77 @@ def evaluate_positions_counted(
     *,
     reuse: bool = True,
 ) -> Evaluation:
-    """:func:`evaluate_positions` with counters; ``reuse=False`` forces per-yaw casting."""
-    _check_metrics(layers, metrics)
+    """:func:`evaluate_positions` with counters; ``reuse=False`` forces per-yaw casting.
+
+    The counters are those of the fused pass of the shipped metrics.
+    """
+    specs = _specs(layers, metrics)
     positions = np.ascontiguousarray(positions_uv, dtype=np.float64).reshape(-1, 2)
     n_pos = positions.shape[0]
     values: dict[str, np.ndarray] = {}
-    kernel_metrics = [m for m in metrics if m in _SLOT]
+    fused = [s for s in specs if s.kernel_slot is not None]
+    own = [s for s in specs if s.beam_kernel is not None]
     visits = 0
     rays = 0
     plan = ray_plan(model, reuse=reuse)
-    if kernel_metrics and n_pos:
-        want = np.zeros(K.N_SLOTS, dtype=np.bool_)
-        for name in kernel_metrics:
-            want[_SLOT[name]] = True
-        out = np.zeros((K.N_SLOTS, n_pos, model.n_yaws))
+    if (fused or own) and n_pos:
+        feat = _feature_table(layers, model, [*fused, *own])
         height, width = layers.prob.shape
-        visits = int(
-            K.evaluate_rays(
-                _feature_table(layers, model, kernel_metrics),
+        dir_u, dir_v = np.cos(plan.angles_rad), np.sin(plan.angles_rad)
+        max_t = float(model.max_range_cells)
+        if fused:
+            want = np.zeros(K.N_SLOTS, dtype=np.bool_)
+            for spec in fused:
+                want[spec.kernel_slot] = True
+            out = np.zeros((K.N_SLOTS, n_pos, model.n_yaws))
+            visits = int(
+                K.evaluate_rays(
+                    feat,
+                    height,
+                    width,
+                    positions,
+                    dir_u,
+                    dir_v,
+                    max_t,
+                    plan.windows,
+                    want,
+                    int(model.half_window),
+                    out,
+                )
+            )
+            rays = n_pos * plan.angles_rad.shape[0]
+            for spec in fused:
+                values[spec.name] = out[spec.kernel_slot].copy()
+        for spec in own:
+            own_out = np.zeros((n_pos, model.n_yaws))
+            K.evaluate_rays_with(
+                spec.beam_kernel,
+                feat,
                 height,
                 width,
                 positions,
-                np.cos(plan.angles_rad),
-                np.sin(plan.angles_rad),
-                float(model.max_range_cells),
+                dir_u,
+                dir_v,
+                max_t,
                 plan.windows,
-                want,
-                int(model.half_window),
-                out,
+                _stop_column(spec),
+                own_out,
             )
-        )
-        rays = n_pos * plan.angles_rad.shape[0]
-        for name in kernel_metrics:
-            values[name] = out[_SLOT[name]].copy()
-    for name in metrics:
-        if name == "I_n":
+            values[spec.name] = own_out
+    for spec in specs:
+        name = spec.name
+        if spec.beam_map is BeamMap.NONE:
             values[name] = np.ones((n_pos, model.n_yaws))
         elif name not in values:
             values[name] = np.zeros((n_pos, model.n_yaws))
     return Evaluation(values=values, cell_visits=visits, rays_traced=rays, reused=plan.reused)
+
+
+def _stop_column(spec: MetricSpec) -> int:
+    """The feature column that ends the metric's beams, or -1 (beams run to full range)."""
+    if not spec.stops_at_first_occupied:
+        return -1
+    return K.F_STOP_PRED if spec.beam_map is BeamMap.PREDICTION else K.F_STOP_CUR
 
 
 def evaluate_positions(
@@ -313,7 +366,8 @@ def evaluate_positions(
     """Value of every viewpoint (position p, yaw j = 2*pi*j/n_yaws) under each metric.
 
     positions_uv: (P, 2) float64 continuous cell coordinates (u = column axis, v = row axis,
-    see :mod:`explorer.mapping.grid`). Returns metric -> (P, n_yaws) float64. PI_v, PI_var2 and PI_m
-    need ``layers.pred_prob``, PI_var1 and PI_var2 ``layers.pred_var``; else ValueError.
+    see :mod:`explorer.mapping.grid`). Returns metric -> (P, n_yaws) float64. PI_v, PI_var2 and
+    PI_m need ``layers.pred_prob``, PI_var1 and PI_var2 ``layers.pred_var`` (a registered metric
+    with its own kernel that needs the prediction: both); else ValueError.
     """
     return evaluate_positions_counted(layers, positions_uv, metrics, model).values

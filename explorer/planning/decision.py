@@ -1,4 +1,4 @@
-"""One decision step of frontier exploration (SPEC section 4): viewpoints, metrics, goal.
+"""One decision step of frontier exploration (docs/method.md section 4): viewpoints, metrics, goal.
 
 Pure with respect to the environment: it reads the map arrays and the robot pose and returns
 a :class:`Decision`. The viewpoint sampler's randomness comes from the generator passed in.
@@ -21,6 +21,17 @@ from explorer.records import FrontierSet, Goal, Pose2D, ViewpointSet
 
 
 @dataclass(frozen=True)
+class DecisionTimings:
+    """Wall-clock seconds of the parts of :func:`decide` (fields of the same name in
+    :class:`explorer.records.StepTimings`)."""
+
+    planning_field_s: float
+    viewpoints_s: float
+    metrics_s: float
+    planning_path_s: float
+
+
+@dataclass(frozen=True)
 class Decision:
     """What the planner chose, plus what it looked at."""
 
@@ -28,7 +39,7 @@ class Decision:
     goal: Goal | None
     path_cells_ij: np.ndarray  # (P, 2) int64 A* cells from the robot to the goal
     waypoints_xy_m: np.ndarray  # (K, 2) float64 straight-line waypoints, robot first, goal last
-    timings_s: dict[str, float]
+    timings_s: DecisionTimings
 
 
 def passable_map(
@@ -64,7 +75,6 @@ def decide(
     rng: np.random.Generator,
 ) -> Decision:
     """Sample viewpoints, score them with ``metrics``, pick the goal by ``config.method``."""
-    timings: dict[str, float] = {}
     t0 = time.perf_counter()
     res = geometry.resolution_m
     pc = config.planner
@@ -73,7 +83,7 @@ def decide(
     dist_cells = distance_field(passable, robot_cell)
     free = ~layers.unknown & ~layers.occupied
     max_range_cells = config.sensor.max_range_m / res
-    timings["planning_field_s"] = time.perf_counter() - t0
+    planning_field_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     xy, owner = [], []
@@ -96,7 +106,7 @@ def decide(
                 break
     xy_m = np.array(xy, np.float64).reshape(-1, 2)
     frontier_index = np.array(owner, np.int32)
-    timings["viewpoints_s"] = time.perf_counter() - t0
+    viewpoints_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     uv = np.stack(
@@ -127,7 +137,7 @@ def decide(
     viewpoints = ViewpointSet(
         xy_m=xy_m, frontier_index=frontier_index, values=values, yaw_index=yaw_index
     )
-    timings["metrics_s"] = time.perf_counter() - t0
+    metrics_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     goal = _choose_goal(viewpoints, dist_cells, geometry, config, frontiers.count)
@@ -142,7 +152,12 @@ def decide(
             axis=1,
         )
         waypoints = np.vstack([[pose.x_m, pose.y_m], inner, [goal.pose.x_m, goal.pose.y_m]])
-    timings["planning_path_s"] = time.perf_counter() - t0
+    timings = DecisionTimings(
+        planning_field_s=planning_field_s,
+        viewpoints_s=viewpoints_s,
+        metrics_s=metrics_s,
+        planning_path_s=time.perf_counter() - t0,
+    )
     return Decision(viewpoints, goal, path_cells, waypoints, timings)
 
 
