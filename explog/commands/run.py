@@ -160,5 +160,5 @@ def run_command(ctx: typer.Context) -> None:
         print(f"explog: interrupted; {out / (name + '.mcap')} closed", file=sys.stderr)
         raise typer.Exit(code=130) from None
     print(format_summary(result))
-    if result.summary.status is RunStatus.INTERRUPTED:  # SIGINT/SIGTERM: stopped cleanly, log closed
+    if result.summary.status is RunStatus.INTERRUPTED:  # SIGINT/SIGTERM: log closed cleanly
         raise typer.Exit(code=130)
