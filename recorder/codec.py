@@ -341,13 +341,6 @@ def decode_step(
     )
 
 
-def encode_scan(scan: ScanRecord) -> Any:
-    msg = schema.Scan(step=int(scan.step), sim_time_s=float(scan.sim_time_s))
-    _pose_to_proto(scan.pose, msg.pose)
-    msg.coverage = float(scan.coverage)
-    return msg
-
-
 def decode_scan(msg: Any) -> ScanRecord:
     return ScanRecord(
         sim_time_s=msg.sim_time_s,

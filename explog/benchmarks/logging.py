@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from time import perf_counter
 
-from explorer.records import StepRecord
+from explorer.records import Record, StepRecord
 from recorder.background import BackgroundRunWriter
-from recorder.writer import Record, RunWriter
+from recorder.writer import RunWriter
 
 OVERHEAD_BUDGET = 0.05
 BYTES_PER_STEP_BUDGET = 40_000
@@ -56,27 +56,18 @@ class LoggingBudget:
     def rrd_bytes_per_step(self) -> float:
         return self.rrd_bytes / max(self.steps, 1)
 
-    @property
-    def within_budget(self) -> bool:
-        return (
-            self.overhead <= OVERHEAD_BUDGET
-            and self.mcap_bytes_per_step <= BYTES_PER_STEP_BUDGET
-            and self.rrd_bytes_per_step <= BYTES_PER_STEP_BUDGET
-        )
-
 
 def logging_budget(
     make_records: Callable[[], Iterable[Record]],
     *,
     rrd: bool = True,
-    out_dir: Path | None = None,
     background: bool = False,
 ) -> LoggingBudget:
     """Run ``make_records()`` once through a RunWriter and measure the logging cost.
 
     ``make_records`` returns the records of one run (e.g. ``lambda: rollout(config)``); they
     are computed lazily inside the loop, so the loop's remaining time is the run itself. Files
-    go to a temporary directory (deleted after) unless ``out_dir`` is given. ``background``
+    go to a temporary directory, deleted after. ``background``
     measures :class:`~recorder.background.BackgroundRunWriter`: then the cost to the run is
     starting the child, pickling records onto its pipe and waiting for it at close.
     """
@@ -87,7 +78,7 @@ def logging_budget(
 
         rerun_import_s = perf_counter() - t0
     with tempfile.TemporaryDirectory(prefix="explog-bench-") as tmp:
-        folder = Path(out_dir) if out_dir is not None else Path(tmp)
+        folder = Path(tmp)
         t_start = perf_counter()
         writer: RunWriter | BackgroundRunWriter
         if background:

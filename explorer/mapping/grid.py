@@ -52,9 +52,6 @@ class GridGeometry:
             self.origin_y_m + (float(i) + 0.5) * self.resolution_m,
         )
 
-    def contains(self, i: int, j: int) -> bool:
-        return 0 <= i < self.height and 0 <= j < self.width
-
     def to_dict(self) -> dict[str, float | int]:
         return {
             "origin_x_m": self.origin_x_m,

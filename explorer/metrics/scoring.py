@@ -296,12 +296,12 @@ def evaluate_positions_counted(
     n_pos = positions.shape[0]
     values: dict[str, np.ndarray] = {}
     fused = [s for s in specs if s.kernel_slot is not None]
-    own = [s for s in specs if s.beam_kernel is not None]
+    own = [(s, s.beam_kernel) for s in specs if s.beam_kernel is not None]
     visits = 0
     rays = 0
     plan = ray_plan(model, reuse=reuse)
     if (fused or own) and n_pos:
-        feat = _feature_table(layers, model, [*fused, *own])
+        feat = _feature_table(layers, model, [*fused, *(spec for spec, _ in own)])
         height, width = layers.prob.shape
         dir_u, dir_v = np.cos(plan.angles_rad), np.sin(plan.angles_rad)
         max_t = float(model.max_range_cells)
@@ -328,10 +328,10 @@ def evaluate_positions_counted(
             rays = n_pos * plan.angles_rad.shape[0]
             for spec in fused:
                 values[spec.name] = out[spec.kernel_slot].copy()
-        for spec in own:
+        for spec, beam_kernel in own:
             own_out = np.zeros((n_pos, model.n_yaws))
             K.evaluate_rays_with(
-                spec.beam_kernel,
+                beam_kernel,
                 feat,
                 height,
                 width,

@@ -1,4 +1,4 @@
-"""U-Net with a hand-written ResNet-18 encoder and an MC-dropout decoder (SPEC section 6).
+"""U-Net with a hand-written ResNet-18 encoder and an MC-dropout decoder (docs/method.md section 6).
 
 Architecture (input ``(B, 4, S, S)``, S a multiple of 32):
 
@@ -217,10 +217,6 @@ class UNet(nn.Module):
             y = block(y, skip, keep)
         out: torch.Tensor = self.head(y)
         return out
-
-
-def count_parameters(model: nn.Module) -> int:
-    return sum(p.numel() for p in model.parameters())
 
 
 @torch.no_grad()
