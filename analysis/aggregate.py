@@ -15,10 +15,16 @@ from dataclasses import dataclass
 
 import polars as pl
 
-from explorer.config import METHODS
+from explorer import registry
 from explorer.errors import InputError
+from explorer.records import RunStatus
 
-COUNTED = ("finished", "capped", "stalled")
+_FINISHED, _CAPPED, _STALLED = (
+    RunStatus.FINISHED.value,
+    RunStatus.CAPPED.value,
+    RunStatus.STALLED.value,
+)
+COUNTED = (_FINISHED, _CAPPED, _STALLED)
 """Statuses of runs that ran to their end."""
 
 EXCLUDED_SCHEMA = {
@@ -114,8 +120,9 @@ def select_runs(runs: pl.DataFrame, *, allow_mixed: bool = False) -> Selection:
 
 
 def method_order(method: pl.Expr) -> pl.Expr:
-    """Sort key: the paper's order of methods, unknown ones after."""
-    return method.replace_strict({m: i for i, m in enumerate(METHODS)}, default=len(METHODS))
+    """Sort key: the registry's order of methods (the paper's first), unknown ones after."""
+    order = registry.names()
+    return method.replace_strict({m: i for i, m in enumerate(order)}, default=len(order))
 
 
 def exploration_table(counted: pl.DataFrame) -> pl.DataFrame:
@@ -126,9 +133,9 @@ def exploration_table(counted: pl.DataFrame) -> pl.DataFrame:
         counted.group_by("env", "method")
         .agg(
             pl.len().alias("n"),
-            (pl.col("status") == "finished").sum().alias("finished"),
-            (pl.col("status") == "capped").sum().alias("capped"),
-            (pl.col("status") == "stalled").sum().alias("stalled"),
+            (pl.col("status") == _FINISHED).sum().alias("finished"),
+            (pl.col("status") == _CAPPED).sum().alias("capped"),
+            (pl.col("status") == _STALLED).sum().alias("stalled"),
             pl.col("exploration_time_s").mean().alias("time_mean_s"),
             pl.col("exploration_time_s").std(ddof=1).alias("time_std_s"),
             pl.col("coverage").mean().alias("coverage_mean"),

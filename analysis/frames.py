@@ -9,6 +9,7 @@ whether the recomputed cost of the run's goal matches the logged one.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -19,24 +20,16 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from explorer.config import PREDICTION_METHODS, RunConfig
+from explorer import registry
+from explorer.config import RunConfig
 from explorer.mapping.grid import GridGeometry
 from explorer.metrics.prediction_map import decision_layers
 from explorer.planning.decision import passable_map
 from explorer.planning.paths import distance_field
-from explorer.records import StepRecord
+from explorer.records import StepRecord, StepTimings
 from recorder import LogData
 
-TIMING_NAMES = (
-    "frontiers_s",
-    "network_s",
-    "layers_s",
-    "planning_field_s",
-    "viewpoints_s",
-    "metrics_s",
-    "planning_path_s",
-    "step_s",
-)
+TIMING_NAMES = tuple(f.name for f in dataclasses.fields(StepTimings))
 """Wall-clock timings of a decision step (one column each; null where the run had none)."""
 
 RUN_SCHEMA: dict[str, Any] = {
@@ -168,7 +161,7 @@ def code_version(log: LogData) -> str:
 def weights_id(log: LogData) -> str:
     """sha256 of the weights the run loaded ("" if it used no prediction); else their path."""
     config = log.start.config
-    if not (config.get("score_all") or config.get("method") in PREDICTION_METHODS):
+    if not (config.get("score_all") or log.start.method in registry.prediction_metrics()):
         return ""
     sha = _provenance(log).get("weights_sha256")
     if sha:
@@ -186,7 +179,7 @@ def run_row(log: LogData, *, sha256: str) -> dict[str, Any]:
     return {
         "log_sha256": sha256,
         "env": Path(str(config["env_path"])).stem,
-        "method": str(config["method"]),
+        "method": log.start.method,
         "seed": int(config["seed"]),
         "status": str(log.status),
         "truncated": bool(log.truncated),
@@ -253,7 +246,7 @@ def steps_frame(log: LogData) -> pl.DataFrame:
                 "previous_goal_end": "start"
                 if k == 0
                 else _goal_end(log, log.steps[k - 1], st, config),
-                **{name: st.timings_s.get(name) for name in TIMING_NAMES},
+                **{name: getattr(st.timings_s, name) for name in TIMING_NAMES},
             }
         )
     schema = {k: v for k, v in STEP_SCHEMA.items() if k != "log"}

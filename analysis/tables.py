@@ -18,7 +18,7 @@ from pathlib import Path
 
 import polars as pl
 
-from explorer.config import METHODS
+from explorer import registry
 from explorer.registry import display_name
 
 DAGGER = "\u2020"
@@ -85,9 +85,11 @@ def latex_escape(text: str) -> str:
 
 
 def methods_in(frame: pl.DataFrame, column: str = "method") -> list[str]:
-    """The methods present, in the paper's order, unknown ones after (sorted)."""
+    """The methods present, in the registry's order (the paper's first), unknown ones after
+    (sorted)."""
     present = set(frame[column]) if len(frame) else set()
-    return [m for m in METHODS if m in present] + sorted(present - set(METHODS))
+    order = registry.names()
+    return [m for m in order if m in present] + sorted(present - set(order))
 
 
 def fmt(value: float | None, spec: str = ".1f") -> str:
