@@ -18,6 +18,7 @@ import polars as pl
 from explorer import registry
 from explorer.errors import InputError
 from explorer.records import RunStatus
+from recorder.reader import TRUNCATED
 
 _FINISHED, _CAPPED, _STALLED = (
     RunStatus.FINISHED.value,
@@ -50,12 +51,12 @@ def _reason(row: dict[str, object]) -> str | None:
     status = row["status"]
     if status == "corrupt":
         return f"unreadable: {row['problem']}"
-    if status == "truncated":
+    if status == TRUNCATED:
         return (
             f"truncated: the log ends at {row['end_time_s']:.1f} s simulated, before the "
             "run's status record"
         )
-    if status == "interrupted":
+    if status == RunStatus.INTERRUPTED.value:
         return (
             f"interrupted at {row['end_time_s']:.1f} s simulated "
             f"(coverage {row['coverage']:.3f}): the run did not end"
