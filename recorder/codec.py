@@ -16,6 +16,7 @@ are not stored and read back as NaN.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
