@@ -1,4 +1,4 @@
-"""Which runs count, and Table II's aggregates over them (method section 8).
+"""Which runs count, and Table II's aggregates over them (docs/method.md section 8).
 
 A trial that ran to its end counts: ``finished`` at its exploration time, ``capped`` and
 ``stalled`` at their end time, marked. Runs that did not end (``interrupted``, ``truncated``,

@@ -268,7 +268,7 @@ def _costs_m(st: StepRecord, geometry: GridGeometry, config: RunConfig) -> np.nd
 def metric_choice(frontier: np.ndarray, value: np.ndarray, utility: np.ndarray) -> int:
     """The viewpoint a metric would choose: its best viewpoint of each frontier (first
     maximum of ``value``), then the frontier of highest ``utility`` (first on ties); -1 if none.
-    The planner's own rule (method section 4), applied to any metric's values."""
+    The planner's own rule (docs/method.md section 4), applied to any metric's values."""
     best_k, best_u = -1, -math.inf
     for f in np.unique(frontier):
         idx = np.flatnonzero(frontier == f)

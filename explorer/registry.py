@@ -1,4 +1,4 @@
-"""The metric registry: one entry per information metric (method section 5). Imports no numba.
+"""The metric registry: one entry per information metric (docs/method.md section 5); no numba.
 
 Config validation, the CLI, the kernels, the recorder and analysis all read this list, so that
 adding a metric is one :class:`MetricSpec` here (or a :func:`register` call) plus its kernel.

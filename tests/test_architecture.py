@@ -110,3 +110,29 @@ def test_polars_only_in_analysis() -> None:
     for pkg in ("explorer", "recorder", "explog"):
         for path, names in _imports(pkg).items():
             assert "polars" not in {_top(n) for n in names}, path
+
+
+def test_no_file_refers_to_a_path_outside_the_repository() -> None:
+    """A clean clone holds nothing beside the repository: code and docs cite docs/method.md,
+    tests read their own copies of data (tests/data/)."""
+    import re
+
+    outside = re.compile(
+        "|".join(["SP" + "EC section", r"SP" + r"EC\.md", r"\.\./shared/", "/wo" + "rk/"])
+    )
+    skip = {".git", ".venv", "runs", "cache", "__pycache__", "node_modules"}
+    suffixes = {".py", ".md", ".toml", ".txt", ".cfg", ".yaml", ".yml", ".json", ".tex"}
+    found = []
+    scanned = 0
+    for path in ROOT.rglob("*"):
+        rel = path.relative_to(ROOT)
+        if skip & set(rel.parts) or not path.is_file():
+            continue
+        if path.suffix not in suffixes and path.name != "Makefile":
+            continue
+        scanned += 1
+        for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            if outside.search(line):
+                found.append(f"{rel}:{n}: {line.strip()}")
+    assert not found, "\n".join(found)
+    assert scanned > 100 and (ROOT / "docs" / "method.md").is_file()

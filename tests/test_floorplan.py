@@ -15,6 +15,20 @@ DATA = Path(__file__).parent / "data"
 SMALL = DATA / "0004d52d1aeeb8ae6de39d6bd993e992.json"
 LARGE = DATA / "0a1b29dba355df2ab02630133187bfab.json"
 
+# The two HouseExpo files as released (their sha256 there); tests/data/README.md.
+RELEASED_SHA256 = {
+    SMALL: "990e9408a75deb002a59bb8196e94feb623328289da6a3779d38e3eacd351ca2",
+    LARGE: "30a679b267df712356e9549f823677a092660da63c4d1ef44051b942b8f595f7",
+}
+
+
+def test_houseexpo_copies_are_the_released_bytes() -> None:
+    import hashlib
+
+    for path, digest in RELEASED_SHA256.items():
+        assert hashlib.sha256(path.read_bytes()).hexdigest() == digest, path
+
+
 SQUARE = {
     "verts": [[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]],
     "id": "square",

@@ -1,4 +1,5 @@
-"""Procedural plans: determinism, the SPEC's constraints, reachability, committed envs, CLI."""
+"""Procedural plans: determinism, the constraints of docs/method.md section 2, reachability,
+committed envs, CLI."""
 
 from __future__ import annotations
 
@@ -68,7 +69,7 @@ def _cell(gt: GroundTruth, x: float, y: float) -> tuple[int, int]:
 
 
 def check_layout(layout: Layout) -> None:
-    """The SPEC's constraints and reachability of every room by the robot."""
+    """The constraints of docs/method.md section 2 and reachability of every room by the robot."""
     plan = parse_plan(json.dumps(layout.to_plan_dict()))
     assert 8.0 <= layout.width_m <= 25.0 and 8.0 <= layout.height_m <= 25.0
     span = np.array(plan.bbox_max) - np.array(plan.bbox_min)

@@ -27,7 +27,8 @@ D_FREE = 0.4 / 0.6
 
 
 def f(delta: float, r: float) -> float:
-    """SPEC's f(delta, r), written out again so the tests do not lean on the implementation."""
+    """f(delta, r) of docs/method.md section 5, written out again so that the tests do not lean
+    on the implementation."""
     return math.log((r + 1) / (r + 1 / delta)) - math.log(delta) / (r * delta + 1)
 
 

@@ -23,7 +23,7 @@ app.add_typer(dataset_app, name="dataset")
 
 
 def _one_thread() -> None:
-    # One compute thread per process unless the user set otherwise (SPEC section 9).
+    # One compute thread per process unless the user set otherwise (docs/method.md section 9).
     for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
 

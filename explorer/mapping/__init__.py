@@ -1,4 +1,4 @@
-"""The map: grid geometry, exact ray traversal and the log-odds occupancy map (method section 3).
+"""The map: grid geometry, ray traversal and the log-odds occupancy map (docs/method.md section 3).
 
 - :mod:`explorer.mapping.grid`: :class:`GridGeometry`, the one world <-> cell conversion;
 - :mod:`explorer.mapping.raycast`: Amanatides-Woo traversal and beam directions;

@@ -1,4 +1,4 @@
-"""Log-odds occupancy grid with the OctoMap inverse sensor model (SPEC section 3).
+"""Log-odds occupancy grid with the OctoMap inverse sensor model (docs/method.md section 3).
 
 The map owns two arrays: ``log_odds`` (float32, 0 = the p = 0.5 prior) and ``observed``
 (bool, True once any beam updated the cell). Unknown means never observed, tracked

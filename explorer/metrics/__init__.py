@@ -1,4 +1,4 @@
-"""The seven information metrics (method section 5): public beam functions and viewpoint scoring.
+"""The information metrics (docs/method.md section 5): beam functions and viewpoint scoring.
 
 - :mod:`explorer.metrics.scoring`: the public API (beam-level functions, :class:`MapLayers`,
   :class:`BeamModel`, :func:`evaluate_positions`);

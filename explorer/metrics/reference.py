@@ -3,7 +3,8 @@
 No compilation and no reuse: every beam of every yaw is cast on its own, with a numpy
 re-statement of the exact grid traversal of :func:`explorer.mapping.raycast.traverse` (same
 arithmetic, same tie rule, so the same cells), vectorised over the beams of one position. FSMI
-follows SPEC section 5 literally: explicit windows over an extended C sequence, no prefix sums.
+follows docs/method.md section 5 literally: explicit windows over an extended C sequence, no
+prefix sums.
 Slow by design; only tests and ``explog bench`` call it.
 """
 

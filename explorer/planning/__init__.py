@@ -1,4 +1,4 @@
-"""Planning: frontiers, viewpoints, paths and the decision step (method section 4).
+"""Planning: frontiers, viewpoints, paths and the decision step (docs/method.md section 4).
 
 - :mod:`explorer.planning.frontiers`: frontier cells and their 8-connected clusters;
 - :mod:`explorer.planning.paths`: inflation, the Dijkstra cost field, A*, line of sight;

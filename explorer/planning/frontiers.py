@@ -1,4 +1,5 @@
-"""Frontier detection (SPEC section 4): BFS from the robot over free cells, 8-connected groups.
+"""Frontier detection (docs/method.md section 4): BFS from the robot over free cells, 8-connected
+groups.
 
 A frontier cell is an unknown cell with a free 4-neighbour that a breadth-first search from
 the robot's cell reaches over free cells. Groups are labelled in row-major order of their

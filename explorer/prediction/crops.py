@@ -1,4 +1,4 @@
-"""Network input and target crops around frontier centroids (SPEC section 6).
+"""Network input and target crops around frontier centroids (docs/method.md section 6).
 
 Geometry, used by the dataset, the predictor and the prediction map:
 

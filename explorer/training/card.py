@@ -44,7 +44,7 @@ def model_card(
     lines = [
         f"# Model card: `{Path(weights_path).name}`",
         "",
-        "Occupancy-map prediction network of the paper's section III-A (SPEC section 6): a U-Net",
+        "Occupancy-map prediction network (paper section III-A, docs/method.md section 6): a U-Net",
         "with a ResNet-18 encoder (first convolution taking 4 channels: free, occupied, unknown,",
         "predicted-area mask) and a decoder of five convolution blocks, each followed by MC",
         "dropout (p = 0.2, whole channels, kept on at inference). It predicts the occupancy of the",
@@ -98,7 +98,7 @@ def model_card(
         "",
         "Not like for like: the paper's ground truth comes from Gazebo worlds of HouseExpo plans",
         "and its latency from an RTX 3090; here everything outside a plan's polygon is occupied",
-        "(SPEC section 2), which makes large solid occupied regions part of the task.",
+        "(docs/method.md section 2), which makes large solid occupied regions part of the task.",
         "",
         "## Inference latency (this CPU)",
         "",

@@ -2,7 +2,7 @@
 
 A plan is one outer polygon (``verts``, metres, not closed) whose inside is free space. Interior
 walls are thin notches of that polygon and door openings are gaps, exactly as in HouseExpo
-(SPEC section 2), so a real HouseExpo file loads unchanged. Every malformed input raises
+(docs/method.md section 2), so a real HouseExpo file loads unchanged. Every malformed input raises
 :class:`explorer.errors.InputError` with a one-line message naming the problem.
 """
 

@@ -1,4 +1,4 @@
-"""Seeded procedural floor plans in the HouseExpo format (SPEC section 2).
+"""Seeded procedural floor plans in the HouseExpo format (docs/method.md section 2).
 
 A footprint (rectangle, L or U shape) is cut into rooms by binary space partitioning, optionally
 around a corridor; rooms are joined by doors 0.9-1.2 m wide; walls are 0.1 m thick. The free

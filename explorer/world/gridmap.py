@@ -1,4 +1,4 @@
-"""Occupancy-grid environments: ROS map_server maps, images and numpy grids (method section 2).
+"""Occupancy-grid environments: ROS map_server maps, images, numpy grids (docs/method.md section 2).
 
 A :class:`GridPlan` is an environment given as a grid instead of a HouseExpo polygon. It plays
 the role of :class:`explorer.world.floorplan.FloorPlan` everywhere (``plan_id``,

@@ -2,9 +2,9 @@
 
 Filling the polygon at cell centres alone loses walls: a HouseExpo interior wall is a notch
 about 0.1 m wide, so whether any cell centre falls inside it is luck, and the cells the wall
-edges pass through come out free (SPEC section 2). Here a cell is free only if its centre is
-inside the polygon AND no polygon edge passes through it; every cell an edge touches is
-occupied (an exact supercover traversal of each edge).
+edges pass through come out free (docs/method.md section 2). Here a cell is free only if its
+centre is inside the polygon AND no polygon edge passes through it; every cell an edge touches
+is occupied (an exact supercover traversal of each edge).
 Grid convention: :mod:`explorer.mapping.grid`.
 """
 
