@@ -20,6 +20,7 @@ from explorer.records import (
     Goal,
     Pose2D,
     PredictionSet,
+    Record,
     RunStart,
     RunStatus,
     RunSummary,
@@ -115,7 +116,7 @@ def make_run(
     prediction: bool = True,
     status: RunStatus = RunStatus.FINISHED,
     timing_seed: int | None = None,
-) -> list[RunStart | ScanRecord | StepRecord | RunSummary]:
+) -> list[Record]:
     """Records of one synthetic run. Same seed, same records, except the timings, which come
     from ``timing_seed`` (default: fresh entropy, as a real wall clock would)."""
     rng = np.random.default_rng(seed)
@@ -128,7 +129,7 @@ def make_run(
         geometry=GEOMETRY,
         metrics=METHODS,
     )
-    records: list[RunStart | ScanRecord | StepRecord | RunSummary] = [start]
+    records: list[Record] = [start]
     t, x, y, yaw, path_len = 0.0, 3.0, 3.0, 0.0, 0.0
     coverage = 0.0
     for k in range(n_steps):

@@ -31,7 +31,7 @@ def describe_log(path: Path) -> str:
     lines = [
         f"log               {log.path}",
         f"status            {ending}",
-        f"method            {cfg.get('method', '?')}",
+        f"method            {log.start.method}",
         f"seed              {cfg.get('seed', '?')}",
         f"env               {cfg.get('env_path', '?')}",
         f"decision steps    {len(log.steps)}",
