@@ -8,6 +8,7 @@ from explog.commands import bench as _bench  # noqa: F401
 from explog.commands import envs as _envs  # noqa: F401
 from explog.commands import logs as _logs  # noqa: F401
 from explog.commands import prediction as _prediction  # noqa: F401
+from explog.commands import reproduce as _reproduce  # noqa: F401
 from explog.commands import run as _run  # noqa: F401
 from explog.commands import sweep as _sweep  # noqa: F401
 from explog.commands import verify as _verify  # noqa: F401

@@ -12,6 +12,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 DATA = Path(__file__).parent / "data"
 
+# The regression-test plugin users get with explog (entry point pytest11); named here too so
+# that the suite also runs from a checkout whose installed metadata predates the entry point.
+pytest_plugins = ("explog.pytest_plugin",)
+
 
 @pytest.fixture
 def two_rooms_path() -> Path:

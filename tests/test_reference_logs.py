@@ -13,9 +13,10 @@ from recorder import read_log
 LOGS = Path(__file__).resolve().parents[1] / "datasets" / "reference_logs"
 
 
-@pytest.mark.parametrize("name", ["two_rooms_PI_m_s0_all.mcap", "env1_I_m_s0.mcap"])
-def test_every_logged_metric_value_recomputes_offline(name: str) -> None:
-    log = read_log(LOGS / name)
+@pytest.mark.explog_logs("datasets/reference_logs")
+def test_every_logged_metric_value_recomputes_offline(explog_log: Path) -> None:
+    name = explog_log.name
+    log = read_log(explog_log)
     assert log.status == "finished" and not log.truncated
     checks = recompute_log(log)
     assert checks, "no viewpoints to check"
@@ -49,7 +50,7 @@ def test_verify_command(tmp_path: Path) -> None:
     from explog.cli import app
 
     ok = CliRunner().invoke(app, ["verify", str(LOGS / "two_rooms_PI_m_s0_all.mcap")])
-    assert ok.exit_code == 0 and "| PI_m |" in ok.output and "ok:" in ok.output
+    assert ok.exit_code == 0 and "| PI_m |" in ok.output and ok.output.startswith("ok ")
     foreign = tmp_path / "x.mcap"
     foreign.write_bytes(b"not an mcap file")
     assert CliRunner().invoke(app, ["verify", str(foreign)]).exit_code == 2

@@ -1,0 +1,225 @@
+"""Re-simulate a run from its log alone and compare every message but timing.
+
+The log holds everything the run depended on: the resolved configuration, the floor plan's
+text and (for a run that used the network) the weights file's path, with its sha256 where the
+log records one. :func:`reproduce_log` runs the rollout again from those, writes the records
+with the same writer to a temporary log, and compares the two logs:
+
+- **exact** (the default when this machine's CPU model and the versions of python, numpy,
+  numba, pymunk and, for a run that used the network, torch are those the log records): every
+  message on every channel but ``/explog/timing`` must be byte-identical; the first one that
+  is not is named by decision step and channel, and the differing record field is named too;
+- **tolerance** (the default when any of those differ, which the result states): the
+  records are compared field by field, floating-point values within
+  ``|a - b| <= atol + rtol * |b|`` (:data:`RTOL`, :data:`ATOL`) and every discrete value
+  (indices, counts, masks, status) exactly. A decision that flips is still a difference.
+
+A log that holds only part of a run (truncated, or interrupted by a signal) is compared as a
+prefix: its steps must be the first steps of the re-simulation. The result is then
+``partial``, never ``ok``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tempfile
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Literal
+
+from analysis.diff import first_record_difference
+from analysis.provenance import (
+    SIMULATION_PACKAGES,
+    code_difference,
+    platform_differences,
+    recorded_weights_sha256,
+)
+from explorer.config import PREDICTION_METHODS, RunConfig
+from explorer.errors import InputError
+from explorer.records import RunStatus, StepRecord
+from recorder import LogData, read_log, topics
+
+RTOL = 1e-6
+"""Relative tolerance of a re-simulation on another platform (float fields)."""
+ATOL = 1e-9
+"""Absolute tolerance of a re-simulation on another platform (float fields)."""
+
+Mode = Literal["auto", "exact", "tolerance"]
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """What re-simulating one log showed."""
+
+    log: Path
+    mode: Literal["exact", "tolerance"]
+    complete: bool  # the log holds a whole run (not truncated, not interrupted)
+    steps_logged: int
+    steps_matched: int  # steps of the log reproduced before the first difference
+    difference: str | None  # the first difference, by step, channel and field
+    platform: tuple[str, ...]  # how this machine differs from the one that wrote the log
+    notes: tuple[str, ...]  # weights not verifiable, another code version, ...
+
+    @property
+    def ok(self) -> bool:
+        return self.difference is None and self.complete
+
+    @property
+    def exit_code(self) -> int:
+        """0 reproduced, 1 a difference or a log that could be checked only in part."""
+        return 0 if self.ok else 1
+
+    def describe(self) -> str:
+        how = "bit for bit" if self.mode == "exact" else f"within rtol {RTOL:g}, atol {ATOL:g}"
+        lines = []
+        if self.difference is not None:
+            lines.append(f"{self.log}: not reproduced ({how}): {self.difference}")
+        elif not self.complete:
+            lines.append(
+                f"{self.log}: checked only in part: the log holds {self.steps_logged} steps of "
+                f"an unfinished run; all {self.steps_matched} reproduced ({how})"
+            )
+        else:
+            lines.append(
+                f"{self.log}: reproduced, {self.steps_logged} steps, every message but "
+                f"timing ({how})"
+            )
+        if self.platform:
+            lines.append("  platform differs from the log's: " + "; ".join(self.platform))
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+def log_is_complete(log: LogData) -> bool:
+    """True if the log holds a whole run: its footer, its status, and not interrupted."""
+    return (
+        not log.truncated
+        and log.summary is not None
+        and log.summary.status != RunStatus.INTERRUPTED
+    )
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def resolve_weights(config: RunConfig, weights: Path | None) -> tuple[RunConfig, list[str]]:
+    """The configuration with the weights to load, and notes on how they were checked."""
+    path = Path(weights) if weights is not None else Path(config.prediction.weights_path)
+    if not path.is_absolute() and not path.exists():
+        path = Path(__file__).resolve().parents[1] / path  # relative to the repository root
+    if not path.is_file():
+        raise InputError(
+            f"weights file {path} not found; pass --weights with the file the run used"
+        )
+    return replace(config, prediction=replace(config.prediction, weights_path=str(path))), []
+
+
+def resimulate(
+    log: LogData, out_dir: Path, *, weights: Path | None = None
+) -> tuple[Path, list[str]]:
+    """Run the log's configuration on its embedded plan again; returns the new log's path.
+
+    A log of an unfinished run is re-simulated one step past its last step, no further.
+    """
+    from explog.commands.run import load_predictor
+    from explorer.rollout import rollout
+    from explorer.world.floorplan import parse_plan
+    from recorder import RunWriter
+
+    try:
+        config = RunConfig.from_dict(dict(log.start.config))
+    except TypeError as exc:
+        raise InputError(f"{log.path}: the logged configuration does not load ({exc})") from None
+    plan = parse_plan(log.start.plan_json, source=f"{log.path} (embedded plan)")
+    notes: list[str] = []
+    predictor = None
+    if config.uses_prediction:
+        config, notes = resolve_weights(config, weights)
+        path = Path(config.prediction.weights_path)
+        recorded = recorded_weights_sha256(log)
+        found = _sha256(path)
+        if recorded is None:
+            notes.append(
+                f"the log records no weights sha256; used {path} (sha256 {found[:12]}), unverified"
+            )
+        elif recorded != found:
+            raise InputError(
+                f"{path} has sha256 {found[:12]}, the log's run used {recorded[:12]}; "
+                "pass --weights with the file the run used"
+            )
+        predictor = load_predictor(config)
+    limit = None if log_is_complete(log) else len(log.steps)
+    seen = 0
+
+    def stop() -> bool:
+        return limit is not None and seen > limit
+
+    with RunWriter(out_dir, name="reproduced", rrd=False, overwrite=True) as writer:
+        for record in rollout(config, plan=plan, predictor=predictor, should_stop=stop):
+            writer.write(record)
+            if isinstance(record, StepRecord):
+                seen += 1
+    return writer.mcap_path, notes
+
+
+def reproduce_log(
+    path: Path | str,
+    *,
+    mode: Mode = "auto",
+    weights: Path | None = None,
+    work_dir: Path | None = None,
+) -> Reproduction:
+    """Re-simulate the run of the log at ``path`` and compare (see the module docstring).
+
+    ``mode="auto"`` is exact on the log's platform and tolerant elsewhere. Raises
+    InputError for an unreadable log or missing / mismatched weights.
+    """
+    from recorder.compare import first_difference
+
+    log = read_log(path)
+    packages = list(SIMULATION_PACKAGES)
+    if any(m in PREDICTION_METHODS for m in log.start.metrics):
+        packages.append("torch")
+    platform = platform_differences(log, packages)
+    chosen: Literal["exact", "tolerance"]
+    if mode == "auto":
+        chosen = "tolerance" if platform else "exact"
+    else:
+        chosen = mode
+    complete = log_is_complete(log)
+    with tempfile.TemporaryDirectory(prefix="explog-reproduce-", dir=work_dir) as tmp:
+        new_path, notes = resimulate(log, Path(tmp), weights=weights)
+        code = code_difference(log)
+        if code is not None:
+            notes.append(code)
+        new = read_log(new_path)
+        difference: str | None = None
+        if chosen == "exact":
+            skip = topics.NONDETERMINISTIC | (set() if complete else {topics.STATUS})
+            found, _count = first_difference(
+                log.path, new_path, prefix=not complete, skip=frozenset(skip)
+            )
+            if found is not None:
+                difference = found.describe()
+                field = first_record_difference(log, new, prefix=not complete)
+                if field is not None:
+                    difference += f" ({field.field}: the log has {field.expected}, "
+                    difference += f"the re-simulation {field.actual})"
+                steps_matched = found.step
+            else:
+                steps_matched = len(log.steps)
+        else:
+            field = first_record_difference(log, new, rtol=RTOL, atol=ATOL, prefix=not complete)
+            difference = field.describe() if field is not None else None
+            steps_matched = field.step if field is not None else len(log.steps)
+    return Reproduction(
+        log=Path(path),
+        mode=chosen,
+        complete=complete,
+        steps_logged=len(log.steps),
+        steps_matched=max(0, min(steps_matched, len(log.steps))),
+        difference=difference,
+        platform=platform,
+        notes=tuple(notes),
+    )
