@@ -103,16 +103,16 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def resolve_weights(config: RunConfig, weights: Path | None) -> tuple[RunConfig, list[str]]:
-    """The configuration with the weights to load, and notes on how they were checked."""
-    path = Path(weights) if weights is not None else Path(config.prediction.weights_path)
-    if not path.is_absolute() and not path.exists():
-        path = Path(__file__).resolve().parents[1] / path  # relative to the repository root
+def resolve_weights(config: RunConfig, weights: Path | None) -> RunConfig:
+    """The configuration with the weights file to load (``weights`` overrides the log's)."""
+    from explorer.paths import resolve_data_path
+
+    path = resolve_data_path(weights if weights is not None else config.prediction.weights_path)
     if not path.is_file():
         raise InputError(
             f"weights file {path} not found; pass --weights with the file the run used"
         )
-    return replace(config, prediction=replace(config.prediction, weights_path=str(path))), []
+    return replace(config, prediction=replace(config.prediction, weights_path=str(path)))
 
 
 def resimulate(
@@ -129,13 +129,13 @@ def resimulate(
 
     try:
         config = RunConfig.from_dict(dict(log.start.config))
-    except TypeError as exc:
+    except (InputError, TypeError) as exc:
         raise InputError(f"{log.path}: the logged configuration does not load ({exc})") from None
     plan = parse_plan(log.start.plan_json, source=f"{log.path} (embedded plan)")
     notes: list[str] = []
     predictor = None
     if config.uses_prediction:
-        config, notes = resolve_weights(config, weights)
+        config = resolve_weights(config, weights)
         path = Path(config.prediction.weights_path)
         recorded = recorded_weights_sha256(log)
         found = _sha256(path)
