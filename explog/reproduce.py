@@ -8,7 +8,9 @@ with the same writer to a temporary log, and compares the two logs:
 - **exact** (the default when this machine's CPU model and the versions of python, numpy,
   numba, pymunk and, for a run that used the network, torch are those the log records): every
   message on every channel but ``/explog/timing`` must be byte-identical; the first one that
-  is not is named by decision step and channel, and the differing record field is named too;
+  is not is named by decision step and channel, and the differing record field is named too.
+  A log of another record schema version (written by an explog that encoded its messages
+  differently) is compared record by record instead, still bit for bit, and the result says so;
 - **tolerance** (the default when any of those differ, which the result states): the
   records are compared field by field, floating-point values within
   ``|a - b| <= atol + rtol * |b|`` (:data:`RTOL`, :data:`ATOL`) and every discrete value
@@ -27,6 +29,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
+
 from analysis.diff import first_record_difference
 from analysis.provenance import (
     SIMULATION_PACKAGES,
@@ -36,7 +40,7 @@ from analysis.provenance import (
 )
 from explorer.config import PREDICTION_METHODS, RunConfig
 from explorer.errors import InputError
-from explorer.records import RunStatus, StepRecord
+from explorer.records import RECORD_SCHEMA_VERSION, RunStatus, StepRecord
 from recorder import LogData, read_log, topics
 
 RTOL = 1e-6
@@ -53,6 +57,7 @@ class Reproduction:
 
     log: Path
     mode: Literal["exact", "tolerance"]
+    compared: Literal["messages", "records"]  # bytes of every message, or decoded records
     complete: bool  # the log holds a whole run (not truncated, not interrupted)
     steps_logged: int
     steps_matched: int  # steps of the log reproduced before the first difference
@@ -80,10 +85,12 @@ class Reproduction:
                 f"an unfinished run; all {self.steps_matched} reproduced ({how})"
             )
         else:
-            lines.append(
-                f"{self.log}: reproduced, {self.steps_logged} steps, every message but "
-                f"timing ({how})"
+            what = (
+                "every message but timing"
+                if self.compared == "messages"
+                else "every record but wall-clock timings"
             )
+            lines.append(f"{self.log}: reproduced, {self.steps_logged} steps, {what} ({how})")
         if self.platform:
             lines.append("  platform differs from the log's: " + "; ".join(self.platform))
         lines += [f"  note: {n}" for n in self.notes]
@@ -97,6 +104,26 @@ def log_is_complete(log: LogData) -> bool:
         and log.summary is not None
         and log.summary.status != RunStatus.INTERRUPTED
     )
+
+
+def as_stored(log: LogData) -> LogData:
+    """The log with its predictions reduced to the cells the current format stores (the
+    others NaN, as a log of this format reads back): records of logs written in another
+    record schema then compare with a new log's."""
+    from recorder.codec import kept_cells
+
+    steps = []
+    for st in log.steps:
+        p = st.prediction
+        if p is not None and p.mean.size:
+            kept = kept_cells(p.offsets_ij, p.mean.shape[1], st.observed)
+            nan = np.float32(np.nan)
+            p = replace(
+                p, mean=np.where(kept, p.mean, nan), variance=np.where(kept, p.variance, nan)
+            )
+            st = replace(st, prediction=p)
+        steps.append(st)
+    return replace(log, steps=steps)
 
 
 def _sha256(path: Path) -> str:
@@ -195,11 +222,21 @@ def reproduce_log(
             notes.append(code)
         new = read_log(new_path)
         difference: str | None = None
-        if chosen == "exact":
+        same_format = log.start.record_schema_version == RECORD_SCHEMA_VERSION
+        if not same_format:
+            notes.append(
+                f"the log has record schema {log.start.record_schema_version}, this explog "
+                f"writes {RECORD_SCHEMA_VERSION}: messages are encoded differently, so the "
+                "records are compared field by field (predictions at the cells this format "
+                "stores)"
+            )
+            log, new = as_stored(log), as_stored(new)
+        if chosen == "exact" and same_format:
             skip = topics.NONDETERMINISTIC | (set() if complete else {topics.STATUS})
             found, _count = first_difference(
                 log.path, new_path, prefix=not complete, skip=frozenset(skip)
             )
+            steps_matched = len(log.steps)
             if found is not None:
                 difference = found.describe()
                 field = first_record_difference(log, new, prefix=not complete)
@@ -207,15 +244,15 @@ def reproduce_log(
                     difference += f" ({field.field}: the log has {field.expected}, "
                     difference += f"the re-simulation {field.actual})"
                 steps_matched = found.step
-            else:
-                steps_matched = len(log.steps)
         else:
-            field = first_record_difference(log, new, rtol=RTOL, atol=ATOL, prefix=not complete)
+            rtol, atol = (RTOL, ATOL) if chosen == "tolerance" else (0.0, 0.0)
+            field = first_record_difference(log, new, rtol=rtol, atol=atol, prefix=not complete)
             difference = field.describe() if field is not None else None
             steps_matched = field.step if field is not None else len(log.steps)
     return Reproduction(
         log=Path(path),
         mode=chosen,
+        compared="messages" if chosen == "exact" and same_format else "records",
         complete=complete,
         steps_logged=len(log.steps),
         steps_matched=max(0, min(steps_matched, len(log.steps))),
