@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	# The CPU build of torch is pinned and installed first: an open-ended torch
 	# requirement would pull a multi-GB CUDA build.
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q -e '.[dev,notebooks]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -21,8 +21,8 @@ run: $(STAMP)
 	$(BIN)/explog run --env datasets/environments/env1.json --method PI_m --seed 0 --out runs/env1_PI_m_s0 --overwrite
 
 lint: $(STAMP)
-	$(BIN)/ruff check explorer recorder analysis explog tests
-	$(BIN)/ruff format --check explorer recorder analysis explog tests
+	$(BIN)/ruff check explorer recorder analysis explog tests notebooks
+	$(BIN)/ruff format --check explorer recorder analysis explog tests notebooks
 	$(BIN)/mypy explorer recorder analysis explog
 
 test: $(STAMP) lint

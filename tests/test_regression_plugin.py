@@ -161,9 +161,9 @@ def test_partial_logs_fail_unless_allowed(tmp_path: Path) -> None:
     with pytest.raises(AssertionError, match=f"truncated; {n} of {n} steps checked"):
         assert_recomputes(cut)
     assert_recomputes(cut, allow_partial=True)
-    with pytest.raises(AssertionError, match=f"checked only in part.*{n} steps"):
+    # Compared as a prefix: every step it holds reproduced, and still not a pass.
+    with pytest.raises(AssertionError, match=f"holds {n} steps of an unfinished run; all {n} rep"):
         assert_reproduces(cut)
-    assert_reproduces(cut, allow_partial=True)
 
 
 def _other_numba(monkeypatch: pytest.MonkeyPatch) -> None:
