@@ -38,9 +38,10 @@ from analysis.provenance import (
     platform_differences,
     recorded_weights_sha256,
 )
-from explorer.config import PREDICTION_METHODS, RunConfig
+from explorer.config import RunConfig
 from explorer.errors import InputError
 from explorer.records import RECORD_SCHEMA_VERSION, RunStatus, StepRecord
+from explorer.registry import prediction_metrics
 from recorder import LogData, read_log, topics
 
 RTOL = 1e-6
@@ -206,7 +207,7 @@ def reproduce_log(
 
     log = read_log(path)
     packages = list(SIMULATION_PACKAGES)
-    if any(m in PREDICTION_METHODS for m in log.start.metrics):
+    if any(m in prediction_metrics() for m in log.start.metrics):
         packages.append("torch")
     platform = platform_differences(log, packages)
     chosen: Literal["exact", "tolerance"]

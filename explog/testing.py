@@ -91,13 +91,13 @@ def assert_reproduces(
     __tracebackhide__ = True
     from analysis.provenance import SIMULATION_PACKAGES, platform_differences
     from explog.reproduce import Mode, reproduce_log
-    from explorer.config import PREDICTION_METHODS
+    from explorer.registry import prediction_metrics
     from recorder import read_log
 
     if on_platform_difference == "skip":
         data = read_log(log)
         packages = list(SIMULATION_PACKAGES)
-        if any(m in PREDICTION_METHODS for m in data.start.metrics):
+        if any(m in prediction_metrics() for m in data.start.metrics):
             packages.append("torch")
         platform = platform_differences(data, packages)
         if platform:

@@ -31,7 +31,7 @@ from matplotlib_inline.backend_inline import set_matplotlib_formats
 
 import analysis
 from analysis.figures import pyplot
-from explorer.config import METHODS
+from explorer.registry import SHIPPED_METRICS as METHODS
 from explorer.registry import display_name
 from recorder import read_log
 

@@ -31,7 +31,7 @@ import analysis
 from analysis.aggregate import exploration_table, select_runs
 from analysis.figures import coverage_curves, coverage_grid, plot_coverage
 from analysis.tables import details, table2
-from explorer.config import METHODS
+from explorer.registry import SHIPPED_METRICS as METHODS
 from explorer.registry import display_name
 
 set_matplotlib_formats("png")  # figures inline (analysis draws them with the Agg backend)

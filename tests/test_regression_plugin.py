@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from explog.testing import assert_recomputes, assert_reproduces
-from explorer.config import METHODS
 from explorer.records import StepRecord
+from explorer.registry import SHIPPED_METRICS as METHODS
 from recorder import RunWriter, read_log
 
 ROOT = Path(__file__).resolve().parents[1]
