@@ -63,7 +63,13 @@ class RunArgs:
     overwrite: bool = False
     """Replace a run already in --out."""
     progress: bool = True
-    """Show a progress bar."""
+    """Show progress on stderr: steps, simulated time against the time cap, coverage (plain
+    periodic lines when stderr is not a terminal)."""
+    live: bool = False
+    """Stream the run to a Rerun viewer as it happens (spawns the native viewer)."""
+    web: bool = False
+    """With --live: serve the stream to the Rerun web viewer instead (prints its address and
+    keeps serving after the run until Ctrl-C)."""
 
 
 def expand_aliases(argv: list[str]) -> list[str]:

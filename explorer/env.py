@@ -18,7 +18,7 @@ from explorer.mapping.occupancy import OccupancyMap
 from explorer.planning.paths import inflate
 from explorer.records import Pose2D
 from explorer.world.floorplan import Plan
-from explorer.world.physics import World, wrap_angle
+from explorer.world.physics import Scan, World, wrap_angle
 from explorer.world.raster import GroundTruth, rasterize
 
 STREAMS = ("start_pose", "sensor_noise", "viewpoints", "dropout")
@@ -58,6 +58,8 @@ class ExplorationEnv:
         self.sim_time_s = 0.0
         self.path_length_m = 0.0
         self.ticks = 0
+        self.last_scan: Scan | None = None
+        """The latest scan (for the records: the beams a viewer draws)."""
         # Cells of frontiers that were reached without being cleared, counted per cell.
         self.attempts = np.zeros(self.geometry.shape, np.int16)
 
@@ -88,6 +90,7 @@ class ExplorationEnv:
 
     def scan(self) -> None:
         scan = self.world.scan()
+        self.last_scan = scan
         self.map.integrate_scan(
             scan.origin_x_m,
             scan.origin_y_m,

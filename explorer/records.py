@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from enum import StrEnum
+from pathlib import PurePath
 from typing import Any
 
 import numpy as np
@@ -207,6 +208,9 @@ class StepRecord:
     path_xy_m: np.ndarray  # (P, 2) float64 waypoints from the robot to the goal
     prediction: PredictionSet | None  # None when the run computes no prediction
     timings_s: StepTimings = field(default_factory=StepTimings)  # wall clock, not determinism
+    scan_ranges_m: np.ndarray | None = None
+    """(B,) float64 ranges of the latest scan's beams (beam k at yaw - fov/2 + (k + 0.5) fov/B),
+    NaN where nothing was hit within the maximum range; None if not recorded. For viewers."""
 
 
 @dataclass(frozen=True)
@@ -239,6 +243,8 @@ class RunStart:
     max_range_m: float  # the camera's range
     display_names: Mapping[str, str]  # metric -> its notation (mathtext), for every metric
     record_schema_version: str = RECORD_SCHEMA_VERSION
+    seed: int = 0  # the run seed (viewers name recordings by plan, method and seed)
+    plan_name: str = "run"  # the plan file's stem, e.g. "env1"
 
     @staticmethod
     def of(
@@ -265,6 +271,8 @@ class RunStart:
             max_range_m=float(config["sensor"]["max_range_m"]),
             display_names={m: registry.display_name(m) for m in metrics},
             record_schema_version=record_schema_version,
+            seed=int(config["seed"]),
+            plan_name=PurePath(str(config["env_path"])).stem or "run",
         )
 
 

@@ -309,4 +309,12 @@ def _step_record(env: ExplorationEnv, step: int, planned: Planned) -> StepRecord
         path_xy_m=decision.waypoints_xy_m,
         prediction=planned.prediction,
         timings_s=planned.timings_s,
+        scan_ranges_m=_scan_ranges(env),
     )
+
+
+def _scan_ranges(env: ExplorationEnv) -> np.ndarray | None:
+    scan = env.last_scan
+    if scan is None:
+        return None
+    return np.where(scan.hits, scan.ranges_m, np.nan).astype(np.float64)

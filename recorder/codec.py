@@ -116,6 +116,8 @@ def encode_step(step: StepRecord) -> Any:
         msg.goal.utility = float(g.utility)
     array_to_proto(step.path_xy_m, msg.path_xy_m)
     msg.has_prediction = step.prediction is not None
+    if step.scan_ranges_m is not None:
+        array_to_proto(step.scan_ranges_m, msg.scan_ranges_m)
     return msg
 
 
@@ -339,6 +341,9 @@ def decode_step(
         path_xy_m=array_from_proto(msg.path_xy_m),
         prediction=prediction,
         timings_s=timings_s,
+        scan_ranges_m=(
+            array_from_proto(msg.scan_ranges_m) if msg.HasField("scan_ranges_m") else None
+        ),
     )
 
 

@@ -22,7 +22,7 @@ def replay_to_rrd(log_path: Path, rrd_path: Path, *, overwrite: bool = False) ->
 
     rrd_path.parent.mkdir(parents=True, exist_ok=True)
     partial = rrd_path.with_name(rrd_path.name + ".partial")
-    sink = RrdSink(partial, recording_name=rrd_path.stem)
+    sink = RrdSink(partial)
     try:
         for record in log.records():
             dispatch(sink, record)

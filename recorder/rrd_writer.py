@@ -1,32 +1,51 @@
-"""The Rerun sink: a ``.rrd`` recording for the Rerun viewer, with a blueprint in the file.
+"""The Rerun sink: a ``.rrd`` recording for the Rerun viewer, with a blueprint in the file,
+and optionally the same stream live to a viewer.
 
-Uses its own ``rr.RecordingStream`` (never the global one) saved to a file. Timelines ``step``
-(sequence) and ``sim_time`` (duration). Entities::
+Uses its own ``rr.RecordingStream`` (never the global one). Application ``explog``; the
+recording id is ``PLAN_METHOD_sSEED`` and the recording name ``PLAN METHOD seed SEED`` (from the
+run's configuration), so two open recordings can be told apart and one run's recordings share
+an id. Timelines ``step`` (sequence) and ``sim_time`` (duration); no wall-clock timeline and no
+wall-clock properties. Entities::
 
     world/map                  GridMap, uint8 RViz map colours (0-100 occupancy %, 255 unknown)
-    world/prediction/mean      GridMap, RGBA, predicted occupancy inside the frontiers' areas
-    world/prediction/variance  GridMap, RGBA, MC-dropout variance there
+    world/prediction/mean      GridMap of float32 values, Viridis over 0-1: the prediction map's
+                               occupancy probability (the map's own outside the predictions)
+    world/prediction/variance  GridMap of float32 values, Inferno over 0-1: its variance / 0.25
+                               (the Bernoulli maximum; exact x4), 0 outside the predictions
     world/plan                 LineStrips3D, the floor plan's outer polygon (static)
-    world/robot, .../heading   Points3D + Arrows3D, at every scan and step
+    world/robot                Transform3D (map -> robot) at every scan and step
+    world/robot/footprint      Cylinders3D of the robot's radius (static, in the robot frame)
+    world/robot/heading        Arrows3D along the robot's x (static)
+    world/robot/camera         Pinhole: the depth camera's frustum (field of view, max range)
+    world/scan                 LineStrips3D, the beams of the scan at each decision step (world
+                               frame); beams without a return end at the maximum range, greyed
     world/trajectory/K         LineStrips3D, the driven path in segments of up to 100 poses
     world/path                 LineStrips3D, the planned path to the goal
     world/frontiers            Points3D, every frontier cell (small) and centroid (large)
     world/viewpoints           Arrows3D at the best yaw, coloured by the method's value
     world/goal                 Points3D, the chosen viewpoint
-    coverage                   Scalars at every scan
-    metrics                    Scalars, one series per metric: its value at the chosen viewpoint
-    planner/goal               Scalars: information, utility, path_cost_m of the goal
+    coverage                   Scalars at every scan (fraction of free cells)
+    metrics/UNIT               Scalars, one series per metric of that unit: value at the goal
+    planner/goal               Scalars: information and utility of the goal (the method's unit)
+    planner/path_cost          Scalars: path cost to the goal (m)
     planner/counts             Scalars: frontiers, viewpoints
     log                        TextLog of every decision and of the run's end
 
 To keep the file small the map and the scene are logged at decision steps only; scans log only
-the robot and the coverage.
+the robot's transform and the coverage, in columns. A file recording batches rows into chunks
+by size only, never by wall-clock ticks: the chunks, and hence the
+file, are the same for the same records (``rerun rrd compare`` passes for two same-seed runs);
+the rows wait in memory until 1 MB has gathered or the sink closes (the MCAP log is the
+crash-safe archive).
 """
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import timedelta
 from pathlib import Path
 from typing import Literal
 
@@ -36,11 +55,19 @@ import rerun.blueprint as rrb
 
 from explorer.mapping.grid import GridGeometry
 from explorer.records import Pose2D, RunStart, RunStatus, RunSummary, ScanRecord, StepRecord
+from explorer.registry import get as metric_spec
 from recorder.codec import time_ns
-from recorder.display import PALETTE, display_metric, prediction_display, value_colors
+from recorder.display import (
+    PALETTE,
+    VARIANCE_TOP,
+    display_metric,
+    value_colors,
+)
 
 _GOAL_SERIES = ("information", "utility", "path_cost_m")
 _BLUE = np.array([[40, 90, 220]], np.uint8)
+_BEAM_HIT = np.array([255, 140, 0], np.uint8)
+_BEAM_MISS = np.array([150, 150, 150], np.uint8)
 _GREEN = np.array([[30, 170, 60]], np.uint8)
 _RED = np.array([[230, 20, 20]], np.uint8)
 _TRAJECTORY_RADIUS = np.array([0.02], np.float32)
@@ -72,12 +99,63 @@ def _grid_map(image: np.ndarray, geometry: GridGeometry, z: float, **kwargs: obj
     )
 
 
+def metric_unit(name: str) -> str:
+    """Unit of a metric's values for plot names ("1" for an unregistered one)."""
+    try:
+        return metric_spec(name).unit
+    except (KeyError, ValueError):
+        return "1"
+
+
+def _slug(unit: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in unit)
+
+
+def _value_map(
+    values: np.ndarray,
+    cell_size_m: float,
+    corner_xy_m: tuple[float, float],
+    z: float,
+    colormap: str,
+) -> rr.GridMap:
+    """A GridMap of float32 values (row 0 at ``corner_xy_m``, rows along +y) that the viewer
+    colours with ``colormap`` over 0-1 (values outside are clamped; NaN shows as the top)."""
+    flipped = np.ascontiguousarray(values[::-1], dtype=np.float32)
+    height, width = flipped.shape
+    return rr.GridMap(
+        data=flipped.tobytes(),
+        format=rr.components.ImageFormat(
+            width=width, height=height, color_model="L", channel_datatype="F32"
+        ),
+        cell_size=cell_size_m,
+        translation=[corner_xy_m[0], corner_xy_m[1], z],
+        colormap=colormap,  # type: ignore[arg-type]
+        draw_order=10.0,  # above the map (GridMaps at one height are ordered by this)
+    )
+
+
 def _u8(rgb: np.ndarray) -> np.ndarray:
     return np.asarray(np.clip(np.rint(255 * np.asarray(rgb)), 0, 255), dtype=np.uint8)
 
 
-def blueprint(geometry: GridGeometry) -> rrb.Blueprint:
-    """The layout the viewer opens on: top-down map tabs on the left, plots and log on the right."""
+def plot_views(units: tuple[str, ...], method: str) -> list[tuple[str, str]]:
+    """(title, entity) of every time-series plot; each title names the unit of its values."""
+    unit = metric_unit(method) if method else "1"
+    return [
+        ("Coverage (fraction of free cells)", "/coverage"),
+        *((f"Metric values at the goal ({u})", f"/metrics/{_slug(u)}") for u in units),
+        (f"Goal information, utility ({unit})", "/planner/goal"),
+        ("Path cost to the goal (m)", "/planner/path_cost"),
+        ("Frontiers and viewpoints (count)", "/planner/counts"),
+    ]
+
+
+def blueprint(
+    geometry: GridGeometry, units: tuple[str, ...] = (), method: str = ""
+) -> rrb.Blueprint:
+    """The layout the viewer opens on: top-down Map / Prediction / Variance tabs on the left;
+    coverage, the metric values at the goal (one plot per unit), the goal's information and
+    path cost, frontier counts and the decision log on the right."""
     width_m = geometry.width * geometry.resolution_m
     height_m = geometry.height * geometry.resolution_m
     cx, cy = geometry.origin_x_m + width_m / 2, geometry.origin_y_m + height_m / 2
@@ -88,6 +166,7 @@ def blueprint(geometry: GridGeometry) -> rrb.Blueprint:
         eye_up=(0.0, 1.0, 0.0),
     )
     scene = ["+ /world/frontiers", "+ /world/robot/**", "+ /world/goal", "+ /world/plan"]
+    plots = [rrb.TimeSeriesView(name=n, origin=o) for n, o in plot_views(units, method)]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Tabs(
@@ -98,24 +177,22 @@ def blueprint(geometry: GridGeometry) -> rrb.Blueprint:
                     eye_controls=eye,
                 ),
                 rrb.Spatial3DView(
-                    name="Prediction",
+                    name="Prediction (occupancy probability)",
                     origin="/world",
                     contents=["+ /world/map", "+ /world/prediction/mean", *scene],
                     eye_controls=eye,
                 ),
                 rrb.Spatial3DView(
-                    name="Variance",
+                    name="Variance (MC dropout)",
                     origin="/world",
                     contents=["+ /world/map", "+ /world/prediction/variance", *scene],
                     eye_controls=eye,
                 ),
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(name="Coverage", origin="/coverage"),
-                rrb.TimeSeriesView(name="Metric values at the goal", origin="/metrics"),
-                rrb.TimeSeriesView(name="Goal", origin="/planner/goal"),
-                rrb.TimeSeriesView(name="Frontiers and viewpoints", origin="/planner/counts"),
+                rrb.Tabs(*plots),
                 rrb.TextLogView(name="Decisions", origin="/log"),
+                row_shares=[3, 2],
             ),
             column_shares=[3, 2],
         ),
@@ -123,42 +200,152 @@ def blueprint(geometry: GridGeometry) -> rrb.Blueprint:
     )
 
 
-class RrdSink:
-    """Writes records to a Rerun recording saved at ``path`` (the caller renames it)."""
+LiveMode = Literal["spawn", "web"]
 
-    def __init__(self, path: Path, *, recording_name: str = "run") -> None:
-        self._rec = rr.RecordingStream("explog")
-        # Only the simulation's timelines: no wall-clock log_time, no log_tick.
-        self._rec.set_log_time_enabled(False)
-        self._rec.set_log_tick_enabled(False)
-        self._rec.save(path)
-        self._rec.send_recording_name(recording_name)
+
+@dataclass(frozen=True)
+class Live:
+    """Stream the recording to a viewer while it is written: ``spawn`` a native viewer, or
+    serve it over gRPC for the ``web`` viewer (opened on ``web_port``)."""
+
+    mode: LiveMode
+    grpc_port: int = 9876
+    web_port: int = 9090
+    open_browser: bool = True
+
+
+def recording_identity(start: RunStart) -> tuple[str, str]:
+    """(recording id, recording name) of a run: plan, method and seed."""
+    plan, method, seed = start.plan_name, start.method, start.seed
+    return f"{plan}_{method}_s{seed}", f"{plan} {method} seed {seed}"
+
+
+def _file_batcher() -> rr.ChunkBatcherConfig:
+    # Size-only batching plus a flush at every step: chunk boundaries follow the data, not
+    # the wall clock, so the same records give the same file.
+    return rr.ChunkBatcherConfig(
+        flush_tick=timedelta(days=1), flush_num_bytes=1 << 20, flush_num_rows=1 << 40
+    )
+
+
+class RrdSink:
+    """Writes records to a Rerun recording saved at ``path`` (the caller renames it), and to a
+    viewer too if ``live`` is given. The stream opens at :meth:`start` (its id comes from the
+    run's configuration); ``recording_name`` overrides the derived name."""
+
+    def __init__(
+        self, path: Path | None, *, recording_name: str | None = None, live: Live | None = None
+    ) -> None:
+        if path is None and live is None:
+            raise ValueError("RrdSink needs a file path, a live viewer, or both")
+        self._path = path
+        self._name = recording_name
+        self._live = live
+        self._rec: rr.RecordingStream | None = None
         self._start: RunStart | None = None
+        self._metric_units: dict[str, list[str]] = {}
         self._last_xy: tuple[float, float] | None = None
         self._segments = 0
         self._pending: list[tuple[int, int, float, float, float, float]] = []
         self._closed = False
+        self.url: str | None = None
+        """The gRPC address a web viewer connects to (``live`` mode ``web``)."""
+
+    def _open(self, start: RunStart, blueprint_: rrb.Blueprint) -> rr.RecordingStream:
+        recording_id, name = recording_identity(start)
+        rec = rr.RecordingStream(
+            "explog",
+            recording_id=recording_id,
+            send_properties=False,  # the default properties hold the wall-clock start time
+            batcher_config=_file_batcher() if self._live is None else None,
+        )
+        # Only the simulation's timelines: no wall-clock log_time, no log_tick.
+        rec.set_log_time_enabled(False)
+        rec.set_log_tick_enabled(False)
+        sinks: list[object] = []
+        if self._path is not None:
+            sinks.append(rr.FileSink(str(self._path)))
+        live = self._live
+        if live is not None and live.mode == "spawn":
+            rr.spawn(port=live.grpc_port, connect=False, hide_welcome_screen=True)
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{live.grpc_port}/proxy"))
+        elif live is not None:
+            sinks.append(rr.GrpcServerSink(port=live.grpc_port))
+            self.url = f"rerun+http://127.0.0.1:{live.grpc_port}/proxy"
+        rec.set_sinks(*sinks, default_blueprint=blueprint_)  # type: ignore[arg-type]
+        if live is not None and live.mode == "web":
+            rr.serve_web_viewer(
+                web_port=live.web_port, open_browser=live.open_browser, connect_to=self.url
+            )
+        rec.send_recording_name(self._name or name)
+        return rec
+
+    @property
+    def _stream(self) -> rr.RecordingStream:
+        assert self._rec is not None, "RrdSink.start() opens the stream"
+        return self._rec
 
     def _time(self, step: int, sim_time_s: float) -> None:
-        self._rec.set_time("step", sequence=int(step))
-        self._rec.set_time("sim_time", duration=np.timedelta64(time_ns(sim_time_s), "ns"))
+        self._stream.set_time("step", sequence=int(step))
+        self._stream.set_time("sim_time", duration=np.timedelta64(time_ns(sim_time_s), "ns"))
 
     def start(self, start: RunStart) -> None:
         self._start = start
-        rec = self._rec
-        rec.send_blueprint(blueprint(start.geometry))
+        for name in start.metrics:
+            self._metric_units.setdefault(metric_unit(name), []).append(name)
+        layout = blueprint(start.geometry, tuple(self._metric_units), start.method)
+        rec = self._rec = self._open(start, layout)
+        rec.send_blueprint(layout)
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         orange = [[255, 140, 0]]
-        robot_style = rr.Points3D.from_fields(radii=[start.robot_radius_m], colors=orange)
-        rec.log("world/robot", robot_style, static=True)
+        r = start.robot_radius_m
+        rec.log(
+            "world/robot/footprint",
+            rr.Cylinders3D(lengths=[0.1], radii=[r], centers=[[0.0, 0.0, 0.05]], colors=orange),
+            static=True,
+        )
+        rec.log(
+            "world/robot/heading",
+            rr.Arrows3D(origins=[[0.0, 0.0, 0.11]], vectors=[[2 * r, 0.0, 0.0]], colors=orange),
+            static=True,
+        )
+        # A one-row camera: the frustum spans the field of view out to the maximum range.
+        width, height = 90.0, 9.0
+        focal = (width / 2) / math.tan(start.fov_rad / 2)
+        rec.log(
+            "world/robot/camera",
+            rr.Pinhole(
+                focal_length=focal,
+                width=width,
+                height=height,
+                camera_xyz=rr.ViewCoordinates.RDF,
+                image_plane_distance=1.0,  # the beams show the range; this the angle
+                color=[255, 140, 0, 160],
+            ),
+            static=True,
+        )
+        # The camera looks along the robot's x: its (right, down, forward) axes are the
+        # robot's (-y, -z, x).
+        rec.log(
+            "world/robot/camera",
+            rr.Transform3D(
+                translation=[0.0, 0.0, 0.12], mat3x3=[[0, 0, 1], [-1, 0, 0], [0, -1, 0]]
+            ),
+            static=True,
+        )
         # Constant styles are static: colours given per call cost more than the data.
         rec.log("world/path", rr.LineStrips3D.from_fields(colors=_GREEN, radii=[0.03]), static=True)
         rec.log("world/goal", rr.Points3D.from_fields(colors=_RED, radii=[0.15]), static=True)
-        rec.log("world/robot/heading", rr.Arrows3D.from_fields(colors=orange), static=True)
-        rec.log("coverage", rr.SeriesLines(names="coverage"), static=True)
+        rec.log("world/scan", rr.LineStrips3D.from_fields(radii=[0.008]), static=True)
+        rec.log("coverage", rr.SeriesLines(names="coverage (fraction of free cells)"), static=True)
         # One entity per plot, one series per scalar: a Rerun log call costs tens of us.
-        rec.log("metrics", rr.SeriesLines(names=list(start.metrics)), static=True)
-        rec.log("planner/goal", rr.SeriesLines(names=list(_GOAL_SERIES)), static=True)
+        for unit, names in self._metric_units.items():
+            series = [f"{n} ({unit})" for n in names]
+            rec.log(f"metrics/{_slug(unit)}", rr.SeriesLines(names=series), static=True)
+        unit = metric_unit(start.method)
+        goal_names = [f"information ({unit})", f"utility ({unit})"]
+        rec.log("planner/goal", rr.SeriesLines(names=goal_names), static=True)
+        rec.log("planner/path_cost", rr.SeriesLines(names="path cost (m)"), static=True)
         rec.log("planner/counts", rr.SeriesLines(names=["frontiers", "viewpoints"]), static=True)
         try:
             verts = np.asarray(json.loads(start.plan_json)["verts"], dtype=np.float64)
@@ -186,14 +373,16 @@ class RrdSink:
             rr.TimeColumn("sim_time", duration=ns.astype("timedelta64[ns]")),
         ]
         x, y, yaw = rows[:, 2], rows[:, 3], rows[:, 4]
-        robot = np.column_stack([x, y, np.full(len(x), 0.06)])
-        heading = np.column_stack([0.4 * np.cos(yaw), 0.4 * np.sin(yaw), np.zeros(len(x))])
         rec = self._rec
-        rec.send_columns("world/robot", indexes, rr.Points3D.columns(positions=robot))
+        assert rec is not None
+        zeros = np.zeros(len(x))
+        quaternion = np.column_stack([zeros, zeros, np.sin(yaw / 2), np.cos(yaw / 2)])
         rec.send_columns(
-            "world/robot/heading",
+            "world/robot",
             indexes,
-            rr.Arrows3D.columns(origins=robot + [0.0, 0.0, 0.01], vectors=heading),
+            rr.Transform3D.columns(
+                translation=np.column_stack([x, y, zeros]), quaternion=quaternion
+            ),
         )
         rec.send_columns("coverage", indexes, rr.Scalars.columns(scalars=rows[:, 5]))
         # The driven path grows by one segment entity per batch (all stay visible), so the file
@@ -216,10 +405,11 @@ class RrdSink:
 
     def step(self, step: StepRecord) -> None:
         start = self._start
-        assert start is not None, "RunStart comes first"
+        assert start is not None and self._rec is not None, "RunStart comes first"
         geometry, rec = start.geometry, self._rec
         self._buffer_pose(step.step, step.sim_time_s, step.pose, step.coverage)
-        if len(self._pending) >= _SCAN_BATCH:
+        # Live: the viewer follows the robot step by step; a file batches more rows per call.
+        if self._live is not None or len(self._pending) >= _SCAN_BATCH:
             self._send_pending()
         self._time(step.step, step.sim_time_s)
         occupancy = occupancy_u8(step.log_odds, step.observed)
@@ -231,6 +421,8 @@ class RrdSink:
         self._viewpoints(step, start)
         if step.prediction is not None:
             self._prediction(step, geometry)
+        if step.scan_ranges_m is not None:
+            self._beams(step.pose, step.scan_ranges_m, start)
         rec.log("planner/counts", rr.Scalars([step.frontiers.count, step.viewpoints.count]))
         rec.log("log", rr.TextLog(self._decision_text(step), level=rr.TextLogLevel.INFO))
 
@@ -253,10 +445,10 @@ class RrdSink:
         )
         radii = np.concatenate([np.full(len(cells), res / 2), np.full(len(cent), 2 * res)])
         colors = _u8(PALETTE[owner % len(PALETTE)])
-        self._rec.log("world/frontiers", rr.Points3D(xyz, radii=radii, colors=colors))
+        self._stream.log("world/frontiers", rr.Points3D(xyz, radii=radii, colors=colors))
 
     def _viewpoints(self, step: StepRecord, start: RunStart) -> None:
-        vps, rec = step.viewpoints, self._rec
+        vps, rec = step.viewpoints, self._stream
         metric = display_metric(vps.values, start.method)
         values = vps.values[metric] if metric is not None else np.zeros(vps.count)
         yaw_idx = vps.yaw_index.get(metric) if metric is not None else None
@@ -288,23 +480,57 @@ class RrdSink:
             ),
         )
         k = goal.viewpoint_index
-        at_goal = [
-            float(vps.values[m][k]) if m in vps.values and 0 <= k < vps.count else math.nan
-            for m in start.metrics
-        ]
-        rec.log("metrics", rr.Scalars(at_goal))
-        rec.log("planner/goal", rr.Scalars([goal.information, goal.utility, goal.path_cost_m]))
+        for unit, names in self._metric_units.items():
+            at_goal = [
+                float(vps.values[m][k]) if m in vps.values and 0 <= k < vps.count else math.nan
+                for m in names
+            ]
+            rec.log(f"metrics/{_slug(unit)}", rr.Scalars(at_goal))
+        rec.log("planner/goal", rr.Scalars([goal.information, goal.utility]))
+        rec.log("planner/path_cost", rr.Scalars([goal.path_cost_m]))
+
+    def _beams(self, pose: Pose2D, ranges_m: np.ndarray, start: RunStart) -> None:
+        """The scan's beams as segments from the robot, blue to a return, grey to the maximum
+        range where there was none."""
+        assert self._rec is not None
+        ranges = np.asarray(ranges_m, dtype=np.float64)
+        n = len(ranges)
+        k = np.arange(n, dtype=np.float64)
+        fov = start.fov_rad
+        angles = pose.yaw_rad - fov / 2 + (k + 0.5) * (fov / n)
+        hit = np.isfinite(ranges)
+        reach = np.where(hit, ranges, start.max_range_m)
+        z = np.full(n, 0.02)
+        start = np.column_stack([np.full(n, pose.x_m), np.full(n, pose.y_m), z])
+        end = np.column_stack(
+            [pose.x_m + reach * np.cos(angles), pose.y_m + reach * np.sin(angles), z]
+        )
+        colors = np.where(hit[:, None], _BEAM_HIT, _BEAM_MISS).astype(np.uint8)
+        self._rec.log("world/scan", rr.LineStrips3D(np.stack([start, end], axis=1), colors=colors))
 
     def _prediction(self, step: StepRecord, geometry: GridGeometry) -> None:
-        mean, var, shown = prediction_display(step, geometry.shape)
-        alpha = np.where(shown, 200, 0).astype(np.uint8)
-        grey = _u8(1.0 - np.clip(mean, 0.0, 1.0))  # free white, occupied black, as the map
-        mean_rgba = np.dstack([grey, grey, grey, alpha])
-        # Bernoulli variance is at most 0.25: scale so that 0.25 is the top of the ramp.
-        ramp = _u8(value_colors(np.concatenate([[0.0, 0.25], np.clip(var.ravel(), 0, 0.25)]))[2:])
-        var_rgba = np.dstack([ramp.reshape(*geometry.shape, 3), alpha])
-        self._rec.log("world/prediction/mean", _grid_map(mean_rgba, geometry, 0.005))
-        self._rec.log("world/prediction/variance", _grid_map(var_rgba, geometry, 0.005))
+        """The prediction map (docs/method.md section 6) as float32 value images that the viewer
+        colours over the fixed range 0-1: its occupancy probability (the map's own where
+        nothing is predicted), and its variance as a fraction of the Bernoulli maximum 1/4
+        (variance x 4, exact in float32; 0 where nothing is predicted)."""
+        assert step.prediction is not None
+        prob = np.where(
+            step.observed, 1.0 / (1.0 + np.exp(-np.asarray(step.log_odds, np.float64))), 0.5
+        )
+        merged = step.prediction.on_grid(geometry.shape)
+        predicted = (merged.count > 0) & ~np.asarray(step.observed, dtype=bool)
+        pred_prob = np.where(predicted, merged.mean, prob)  # as explorer's prediction map
+        pred_var = np.where(predicted, merged.variance, 0.0)
+        res = geometry.resolution_m
+        corner = (geometry.origin_x_m, geometry.origin_y_m)
+        for name, values, colormap in (
+            ("mean", pred_prob, "Viridis"),
+            ("variance", pred_var / VARIANCE_TOP, "Inferno"),
+        ):
+            self._stream.log(
+                f"world/prediction/{name}",
+                _value_map(values.astype(np.float32), res, corner, 0.005, colormap),
+            )
 
     def _decision_text(self, step: StepRecord) -> str:
         head = (
@@ -321,14 +547,17 @@ class RrdSink:
         )
 
     def summary(self, summary: RunSummary) -> None:
+        if self._rec is None:
+            return
         self._send_pending()
         level = (
             rr.TextLogLevel.INFO if summary.status is RunStatus.FINISHED else rr.TextLogLevel.WARN
         )
+        # No wall time here: it would make two same-seed recordings differ (the MCAP keeps it).
         text = (
-            f"run {summary.status}: exploration time {summary.exploration_time_s:.1f} s, "
-            f"coverage {100 * summary.coverage:.1f}%, {summary.decision_steps} steps, "
-            f"path {summary.path_length_m:.1f} m, wall {summary.wall_time_s:.1f} s"
+            f"run {summary.status}: exploration time {summary.exploration_time_s:.1f} s "
+            f"(simulated), coverage {100 * summary.coverage:.1f}%, "
+            f"{summary.decision_steps} steps, path {summary.path_length_m:.1f} m"
         )
         self._rec.log("log", rr.TextLog(text, level=level))
 
@@ -337,6 +566,12 @@ class RrdSink:
         if self._closed:
             return
         self._closed = True
+        if self._rec is None:
+            if self._path is not None:
+                self._path.touch()  # a run that never started: an empty file, removed after
+            return
         self._send_pending()
         self._rec.flush()
+        # Ends the file (footer) and any live stream; a served web stream stops here (the
+        # caller may serve the finished file instead: explog run --live --web does).
         self._rec.disconnect()

@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from time import perf_counter
 from types import TracebackType
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from explorer.errors import InputError
 from explorer.records import (
@@ -36,6 +36,9 @@ from explorer.records import (
     StepRecord,
 )
 from recorder.mcap_writer import McapSink
+
+if TYPE_CHECKING:
+    from recorder.rrd_writer import Live
 
 PARTIAL = ".partial"
 
@@ -70,6 +73,7 @@ class RunWriter:
     ``out_dir`` is created if needed. It must not already hold ``NAME.mcap`` or ``NAME.rrd``
     unless ``overwrite=True`` (then they are deleted at once). ``flush_every_steps`` sets how
     many decision steps a hard kill may lose at most (see :mod:`recorder.mcap_writer`).
+    ``live`` also streams the recording to a Rerun viewer (needs ``rrd=True``).
     """
 
     def __init__(
@@ -80,6 +84,7 @@ class RunWriter:
         *,
         overwrite: bool = False,
         flush_every_steps: int = 1,
+        live: Live | None = None,
     ) -> None:
         self.mcap_path, self.rrd_path = prepare_output(out_dir, name, rrd, overwrite=overwrite)
         self._t0 = perf_counter()
@@ -93,7 +98,7 @@ class RunWriter:
             try:
                 from recorder.rrd_writer import RrdSink  # rerun is heavy: import only when used
 
-                self._rrd = RrdSink(_partial(self.rrd_path), recording_name=name)
+                self._rrd = RrdSink(_partial(self.rrd_path), live=live)
             except BaseException:
                 self._mcap.close()
                 _partial(self.mcap_path).unlink(missing_ok=True)

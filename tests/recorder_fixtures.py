@@ -121,6 +121,7 @@ def make_run(
     from ``timing_seed`` (default: fresh entropy, as a real wall clock would)."""
     rng = np.random.default_rng(seed)
     clock = np.random.default_rng(timing_seed)
+    beams = np.random.default_rng(seed + 10_000)  # own stream: the other data stay as they were
     config = RunConfig(env_path="synthetic.json", method="I_m", seed=seed, score_all=True)
     mapping = config.mapping
     start = RunStart.of(
@@ -173,6 +174,8 @@ def make_run(
             mean = rng.random((f, 80, 80), dtype=np.float32)
             var = (mean * (1 - mean) * rng.random((f, 80, 80), dtype=np.float32)).astype(np.float32)
             pred = PredictionSet(offsets_ij=offsets, mean=mean, variance=var)
+        ranges = beams.uniform(0.1, 5.0, 90)
+        ranges[beams.random(90) < 0.2] = np.nan  # no return
         timings = StepTimings(
             frontiers_s=float(clock.gamma(2, 0.002)),
             metrics_s=float(clock.gamma(2, 0.05)),
@@ -191,6 +194,7 @@ def make_run(
                 path_xy_m=path,
                 prediction=pred,
                 timings_s=timings,
+                scan_ranges_m=ranges,
             )
         )
     records.append(
@@ -246,6 +250,9 @@ def assert_steps_equal(a: StepRecord, b: StepRecord, *, timings: bool = True) ->
                 or np.isnan(rest_x).all()
                 or (np.isnan(rest_y).all())
             )
+    assert (a.scan_ranges_m is None) == (b.scan_ranges_m is None)
+    if a.scan_ranges_m is not None and b.scan_ranges_m is not None:
+        same(a.scan_ranges_m, b.scan_ranges_m)
     if timings:
         assert a.timings_s == b.timings_s
 

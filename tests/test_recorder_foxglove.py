@@ -15,7 +15,6 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.unknown_fields import UnknownFieldSet
 from mcap.reader import make_reader
 
-from explog.commands.run import build_config, run_experiment
 from recorder import read_log, topics
 from recorder.codec import UNKNOWN_RGBA
 
@@ -23,13 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 U8 = 1  # foxglove.PackedElementField.NumericType.UINT8
 
 
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """One PI_m run on the two-room plan with the shipped weights (a few seconds)."""
-    plan = ROOT / "tests" / "data" / "two_rooms.json"
-    out = tmp_path_factory.mktemp("fox")
-    run_experiment(build_config(plan, "PI_m", 0), out, rrd=True, background=False)
-    return out
+@pytest.fixture
+def run_dir(pi_m_run_dir: Path) -> Path:
+    return pi_m_run_dir
 
 
 def _decoded(path: Path) -> list[tuple[str, str, int, Any]]:

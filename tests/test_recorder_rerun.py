@@ -82,7 +82,8 @@ def test_info_describes_the_log(run_dir: Path) -> None:
     assert f"scans             {len(log.scans)}" in result.output
 
 
-def test_view_builds_the_viewer_command(run_dir: Path) -> None:
+def test_view_builds_the_viewer_command(run_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("DISPLAY", ":0")
     rrd = run_dir / "run.rrd"
     command = logs.view_log(rrd, dry_run=True)
     assert Path(command[0]).name.startswith("rerun") or command[-2:] == ["-m", "rerun_cli"]
@@ -92,3 +93,66 @@ def test_view_builds_the_viewer_command(run_dir: Path) -> None:
         assert replayed.suffix == ".rrd" and replayed.is_file()
     finally:
         shutil.rmtree(replayed.parent)
+
+
+def test_view_without_a_display_says_so_and_exits_2(
+    run_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    result = CliRunner().invoke(app, ["view", str(run_dir / "run.rrd")])
+    assert result.exit_code == 2
+    assert result.output.strip().count("\n") == 0 and "no display" in result.output
+    assert "--web" in result.output
+
+
+def test_view_web_serves_the_recording_for_a_browser(
+    run_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)  # --web needs no display
+    command = logs.view_log(run_dir / "run.rrd", web=True, dry_run=True)
+    assert "--serve-web" in command and command[-1] == str(run_dir / "run.rrd")
+    i = command.index("--web-viewer-port")
+    url = logs.web_viewer_url(web_port=int(command[i + 1]), grpc_port=int(command[i + 3]))
+    assert url.startswith("http://127.0.0.1:") and "%2Fproxy" in url
+
+
+def test_live_run_options_are_checked(
+    two_rooms_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    from explog.cli import app as full_app  # every command registered
+
+    base = ["run", "--env", str(two_rooms_path), "--out", str(tmp_path / "x")]
+    web_alone = CliRunner().invoke(full_app, [*base, "--web"])
+    assert web_alone.exit_code == 2 and "--live" in web_alone.output
+    no_display = CliRunner().invoke(full_app, [*base, "--live"])
+    assert no_display.exit_code == 2 and "no display" in no_display.output
+    assert not (tmp_path / "x").exists()
+
+
+def test_live_web_stream_is_served_while_the_file_is_written(tmp_path: Path) -> None:
+    import socket
+
+    from recorder.rrd_writer import Live
+
+    def free_port() -> int:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return int(s.getsockname()[1])
+
+    live = Live("web", grpc_port=free_port(), web_port=free_port(), open_browser=False)
+    records = make_run(8, n_steps=3, scans_per_step=2)
+    writer = RunWriter(tmp_path, name="live", rrd=True, live=live)
+    try:
+        for record in records:
+            writer.write(record)
+        for port in (live.grpc_port, live.web_port):  # the stream and the web viewer are up
+            with socket.create_connection(("127.0.0.1", port), timeout=5):
+                pass
+    finally:
+        writer.close()
+    assert _rerun("rrd", "verify", str(tmp_path / "live.rrd")).returncode == 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -13,6 +14,7 @@ from typing import Annotated
 import typer
 
 from explog.app import app, handles_input_errors
+from explorer.errors import InputError
 
 
 def describe_log(path: Path) -> str:
@@ -71,17 +73,51 @@ def rerun_executable() -> list[str]:
     return [sys.executable, "-m", "rerun_cli"]
 
 
-def viewer_command(recording: Path) -> list[str]:
+NO_DISPLAY = "no display to open the Rerun viewer on (DISPLAY and WAYLAND_DISPLAY are unset)"
+WEB_PORT = 9090
+GRPC_PORT = 9876
+
+
+def has_display() -> bool:
+    """Whether a native viewer window can open here."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def web_viewer_url(
+    live: object = None, *, web_port: int = WEB_PORT, grpc_port: int = GRPC_PORT
+) -> str:
+    """The address to open in a browser: the web viewer, connected to the gRPC stream (the
+    ports of ``live``, a :class:`recorder.rrd_writer.Live`, when given)."""
+    web_port = int(getattr(live, "web_port", web_port))
+    grpc_port = int(getattr(live, "grpc_port", grpc_port))
+    return f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+
+
+def viewer_command(recording: Path, *, web: bool = False) -> list[str]:
+    if web:
+        return [
+            *rerun_executable(),
+            "--serve-web",
+            "--web-viewer-port",
+            str(WEB_PORT),
+            "--port",
+            str(GRPC_PORT),
+            str(recording),
+        ]
     return [*rerun_executable(), str(recording)]
 
 
-def view_log(path: Path, *, dry_run: bool = False) -> list[str]:
+def view_log(path: Path, *, web: bool = False, dry_run: bool = False) -> list[str]:
     """Open the Rerun viewer on a ``.rrd``, or on an MCAP log replayed to a temporary ``.rrd``.
 
     Returns the viewer command; with ``dry_run`` only builds it (and still replays an MCAP).
     """
     if not path.is_file():
         raise FileNotFoundError(2, "no such log file", str(path))
+    if not web and not has_display():
+        raise InputError(NO_DISPLAY + "; pass --web to serve it to a browser")
     tmp: Path | None = None
     if path.suffix == ".rrd":
         recording = path
@@ -91,9 +127,15 @@ def view_log(path: Path, *, dry_run: bool = False) -> list[str]:
         tmp = Path(tempfile.mkdtemp(prefix="explog-view-"))
         recording = tmp / (path.name.split(".")[0] + ".rrd")
         replay_to_rrd(path, recording)
-    command = viewer_command(recording)
+    command = viewer_command(recording, web=web)
     try:
-        if not dry_run:
+        if not dry_run and web:
+            print(f"explog: web viewer at {web_viewer_url()}; Ctrl-C to stop", file=sys.stderr)
+            try:
+                subprocess.run(command, check=False)  # serves until interrupted
+            except KeyboardInterrupt:
+                pass
+        elif not dry_run:
             subprocess.run(command, check=False)  # returns when the viewer window closes
     finally:
         if tmp is not None and not dry_run:
@@ -128,6 +170,14 @@ def replay_command(
 @handles_input_errors
 def view_command(
     log: Annotated[Path, typer.Argument(help="A .rrd recording or an explog MCAP log.")],
+    web: Annotated[
+        bool,
+        typer.Option(
+            help=f"Serve it to the Rerun web viewer (http://127.0.0.1:{WEB_PORT}) instead of "
+            "opening a window; runs until Ctrl-C."
+        ),
+    ] = False,
 ) -> None:
-    """Open the Rerun viewer on a recording (an MCAP log is replayed first)."""
-    view_log(log)
+    """Open the Rerun viewer on a recording (an MCAP log is replayed first). Without a display
+    (and without --web) it says so and exits with code 2."""
+    view_log(log, web=web)

@@ -6,14 +6,20 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
 from explog.app import app, handles_input_errors
+from explog.commands.logs import NO_DISPLAY, has_display, view_log, web_viewer_url
+from explog.progress import RunProgress
 from explorer.config import RunConfig, with_values
+from explorer.errors import InputError
 from explorer.paths import resolve_data_path
 from explorer.records import RunStatus, RunSummary, StepRecord
+
+if TYPE_CHECKING:
+    from recorder.rrd_writer import Live
 
 
 @dataclass(frozen=True)
@@ -69,11 +75,14 @@ def run_experiment(
     overwrite: bool = False,
     progress: bool = False,
     background: bool = True,
+    live: Live | None = None,
 ) -> RunResult:
     """Explore with ``config`` and write ``out_dir/NAME.mcap`` (+ ``NAME.rrd``).
 
     ``background`` writes the logs in a child process (on another core); sweeps, whose
-    parallelism already comes from processes, write inline.
+    parallelism already comes from processes, write inline. ``live`` also streams the
+    recording to a Rerun viewer (then the writer runs inline, so that a served stream lives
+    in this process).
     """
     from explog.signals import stop_on_signals
     from explorer.rollout import rollout
@@ -83,8 +92,12 @@ def run_experiment(
     with stop_on_signals() as stop:
         plan = load_plan(config.env_path)
         predictor = load_predictor(config)
-        writer_type = BackgroundRunWriter if background else RunWriter
-        writer = writer_type(out_dir, name=name, rrd=rrd, overwrite=overwrite)
+        writer: RunWriter | BackgroundRunWriter
+        if live is not None:
+            writer = RunWriter(out_dir, name=name, rrd=True, overwrite=overwrite, live=live)
+        else:
+            writer_type = BackgroundRunWriter if background else RunWriter
+            writer = writer_type(out_dir, name=name, rrd=rrd, overwrite=overwrite)
         summary: RunSummary | None = None
         logging_s = 0.0
         bar = _progress(config, progress)
@@ -93,10 +106,8 @@ def run_experiment(
                 t0 = time.perf_counter()
                 writer.write(record)
                 logging_s += time.perf_counter() - t0
-                if isinstance(record, StepRecord) and bar is not None:
-                    bar.n = round(record.coverage * 100, 1)
-                    bar.set_postfix(step=record.step, sim_s=f"{record.sim_time_s:.0f}")
-                    bar.refresh()
+                if bar is not None:
+                    bar.update(record)
                 if isinstance(record, RunSummary):
                     summary = record
         finally:
@@ -108,12 +119,10 @@ def run_experiment(
     return RunResult(summary, writer.mcap_path, writer.rrd_path if rrd else None, logging_s)
 
 
-def _progress(config: RunConfig, enabled: bool):  # type: ignore[no-untyped-def]
+def _progress(config: RunConfig, enabled: bool) -> RunProgress | None:
     if not enabled:
         return None
-    from tqdm import tqdm
-
-    return tqdm(total=100.0, desc=f"{config.method} coverage %", unit="%", file=sys.stderr)
+    return RunProgress(config.method, config.planner.time_cap_s)
 
 
 def format_summary(result: RunResult) -> str:
@@ -147,6 +156,17 @@ def run_command(ctx: typer.Context) -> None:
     from explog.signals import Interrupted
 
     out, name = args.out, args.name
+    live = None
+    if args.web and not args.live:
+        raise InputError("--web serves a live run to the browser; pass it with --live")
+    if args.live:
+        if not args.web and not has_display():
+            raise InputError(NO_DISPLAY + "; pass --web to serve the run to a browser")
+        from recorder.rrd_writer import Live
+
+        live = Live("web" if args.web else "spawn", open_browser=False)
+        if args.web:
+            print(f"explog: web viewer at {web_viewer_url(live)}", file=sys.stderr)
     try:
         result = run_experiment(
             args.config,
@@ -155,6 +175,7 @@ def run_command(ctx: typer.Context) -> None:
             rrd=args.rrd,
             overwrite=args.overwrite,
             progress=args.progress,
+            live=live,
         )
     except Interrupted:  # a second signal: the log was still closed, as interrupted
         print(f"explog: interrupted; {out / (name + '.mcap')} closed", file=sys.stderr)
@@ -162,3 +183,7 @@ def run_command(ctx: typer.Context) -> None:
     print(format_summary(result))
     if result.summary.status is RunStatus.INTERRUPTED:  # SIGINT/SIGTERM: log closed cleanly
         raise typer.Exit(code=130)
+    if live is not None and live.mode == "web" and result.rrd_path is not None:
+        # The live stream ended with the run; serve the finished recording on the same
+        # address, so that the browser can reload it whole.
+        view_log(result.rrd_path, web=True)

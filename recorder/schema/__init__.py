@@ -91,6 +91,13 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
             ("Goal", "goal", 11, "absent on the final step"),
             ("Array", "path_xy_m", 12, "(P, 2) float64"),
             ("bool", "has_prediction", 13, "a /explog/prediction message belongs to this step"),
+            (
+                "Array",
+                "scan_ranges_m",
+                14,
+                "(B,) float64 ranges of the latest scan's beams, NaN = no return; absent if "
+                "not recorded (schema 1.0)",
+            ),
         ),
     ),
     (

@@ -1,0 +1,94 @@
+"""What a real run's ``.rrd`` holds (read back with the rerun CLI): a recording named after the
+run, the robot as a transform with footprint and camera, the latest scan's beams, the
+prediction as float values, unit-bearing plot names; and the same data when rebuilt."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from recorder import replay_to_rrd
+from recorder.rrd_writer import plot_views, recording_identity
+
+RERUN = str(Path(sys.executable).parent / "rerun")
+
+
+def _rerun(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([RERUN, *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def listed(pi_m_run_dir: Path) -> str:
+    """Every chunk with its entity and data columns."""
+    out = _rerun("rrd", "print", "--verbose", str(pi_m_run_dir / "run.rrd"))
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+@pytest.fixture(scope="module")
+def printed(pi_m_run_dir: Path) -> str:
+    """The chunks' data too."""
+    out = _rerun("rrd", "print", "-vvv", str(pi_m_run_dir / "run.rrd"))
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def _columns(printed: str, entity: str) -> str:
+    """The data columns of every chunk of one entity (joined)."""
+    lines = [line for line in printed.splitlines() if line.startswith("Chunk(")]
+    return " ".join(line for line in lines if f" - {entity} - " in line)
+
+
+def test_recording_is_named_after_plan_method_and_seed(pi_m_run_dir: Path) -> None:
+    from explorer.config import RunConfig
+    from explorer.mapping.grid import GridGeometry
+    from explorer.records import RunStart
+
+    config = RunConfig(env_path="a/env1.json", method="PI_m", seed=3).to_dict()
+    start = RunStart.of(
+        config, plan_json="{}", geometry=GridGeometry(0.0, 0.0, 0.1, 4, 4), metrics=("PI_m",)
+    )
+    assert recording_identity(start) == ("env1_PI_m_s3", "env1 PI_m seed 3")
+    stats = _rerun("rrd", "stats", str(pi_m_run_dir / "run.rrd"))
+    assert '"explog", "two_rooms_PI_m_s0"' in stats.stdout
+
+
+def test_robot_is_a_transform_with_footprint_camera_and_beams(listed: str) -> None:
+    robot = _columns(listed, "/world/robot")
+    assert "Transform3D:translation" in robot and "Transform3D:quaternion" in robot
+    assert "Cylinders3D:radii" in _columns(listed, "/world/robot/footprint")
+    camera = _columns(listed, "/world/robot/camera")
+    assert "Pinhole:image_from_camera" in camera and "Transform3D:mat3x3" in camera
+    assert "LineStrips3D:strips" in _columns(listed, "/world/scan")
+
+
+def test_prediction_layers_are_float_values_with_a_colormap(listed: str, printed: str) -> None:
+    for name in ("mean", "variance"):
+        columns = _columns(listed, f"/world/prediction/{name}")
+        assert "GridMap:data" in columns and "GridMap:colormap" in columns
+    # Image formats: the map is U8 (channel datatype 6), the two prediction layers of every
+    # step are F32 (34, rerun's enum follows Arrow's type ids).
+    map_formats = printed.count("channel_datatype: 6")
+    assert map_formats > 0 and printed.count("channel_datatype: 34") == 2 * map_formats
+
+
+def test_plot_names_carry_units(listed: str) -> None:
+    views = plot_views(("nats", "cells"), "PI_m")
+    titles = [t for t, _ in views]
+    assert all(t.endswith(")") for t in titles)  # every plot says its unit
+    assert "Metric values at the goal (nats)" in titles and "Path cost to the goal (m)" in titles
+    for _, entity in views[:2]:
+        assert entity == "/coverage" or entity == "/metrics/nats"
+        assert _columns(listed, entity)  # the plots show entities the run logged
+
+
+def test_run_recording_equals_its_replay_and_compare_passes(
+    pi_m_run_dir: Path, tmp_path: Path
+) -> None:
+    again = tmp_path / "again.rrd"
+    replay_to_rrd(pi_m_run_dir / "run.mcap", again)
+    compare = _rerun("rrd", "compare", "--unordered", str(pi_m_run_dir / "run.rrd"), str(again))
+    assert compare.returncode == 0, compare.stdout[-2000:] + compare.stderr[-2000:]
