@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import timedelta
 from pathlib import Path
@@ -501,12 +500,13 @@ class RrdSink:
         hit = np.isfinite(ranges)
         reach = np.where(hit, ranges, start.max_range_m)
         z = np.full(n, 0.02)
-        start = np.column_stack([np.full(n, pose.x_m), np.full(n, pose.y_m), z])
+        origin = np.column_stack([np.full(n, pose.x_m), np.full(n, pose.y_m), z])
         end = np.column_stack(
             [pose.x_m + reach * np.cos(angles), pose.y_m + reach * np.sin(angles), z]
         )
         colors = np.where(hit[:, None], _BEAM_HIT, _BEAM_MISS).astype(np.uint8)
-        self._rec.log("world/scan", rr.LineStrips3D(np.stack([start, end], axis=1), colors=colors))
+        strips = np.stack([origin, end], axis=1)
+        self._stream.log("world/scan", rr.LineStrips3D(strips, colors=colors))
 
     def _prediction(self, step: StepRecord, geometry: GridGeometry) -> None:
         """The prediction map (docs/method.md section 6) as float32 value images that the viewer

@@ -16,7 +16,7 @@ from explog.progress import RunProgress
 from explorer.config import RunConfig, with_values
 from explorer.errors import InputError
 from explorer.paths import resolve_data_path
-from explorer.records import RunStatus, RunSummary, StepRecord
+from explorer.records import RunStatus, RunSummary
 
 if TYPE_CHECKING:
     from recorder.rrd_writer import Live
