@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from explorer import registry
 from explorer.config import RunConfig
 from explorer.metrics import BeamModel, evaluate_positions
 from explorer.metrics.prediction_map import decision_layers
+from explorer.registry import BeamMap
 from recorder import LogData, read_log
 
 
@@ -68,7 +70,9 @@ def recompute_log(log: LogData) -> list[StepCheck]:
         for name, logged in vp.values.items():
             best = table[name].max(axis=1)
             yaw = np.argmax(table[name], axis=1)
-            wrong_yaw = np.zeros(vp.count, bool) if name == "I_n" else yaw != vp.yaw_index[name]
+            # A beamless metric (I_n) is 1 at every yaw; its logged yaw faces the frontier.
+            beamless = registry.get(name).beam_map is BeamMap.NONE
+            wrong_yaw = np.zeros(vp.count, bool) if beamless else yaw != vp.yaw_index[name]
             diff = np.abs(best - logged)
             # NaN compares unequal to everything: a NaN on one side only is a difference.
             diff = np.where(np.isnan(best) & np.isnan(logged), 0.0, diff)

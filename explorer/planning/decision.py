@@ -13,11 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from explorer import registry
 from explorer.config import PlannerConfig, RunConfig
 from explorer.mapping.grid import GridGeometry
 from explorer.metrics import BeamModel, MapLayers, evaluate_positions
 from explorer.planning.paths import astar, distance_field, inflate, sees_any, shortcut_path
 from explorer.records import FrontierSet, Goal, Pose2D, ViewpointSet
+from explorer.registry import BeamMap
 
 
 @dataclass(frozen=True)
@@ -129,11 +131,12 @@ def decide(
         table = scores.get(name, np.zeros((0, pc.n_yaws)))
         yaw_index[name] = np.argmax(table, axis=1).astype(np.int8)
         values[name] = table[np.arange(len(table)), yaw_index[name]].astype(np.float64)
-    if "I_n" in yaw_index and len(uv):
-        # I_n is 1 at every yaw; face the frontier rather than an arbitrary direction.
-        yaw_index["I_n"] = _yaw_towards(
-            xy_m, frontiers.centroids_ij[frontier_index], geometry, pc.n_yaws
-        )
+    for name in metrics:
+        if registry.get(name).beam_map is BeamMap.NONE and len(uv):
+            # I_n is 1 at every yaw; face the frontier rather than an arbitrary direction.
+            yaw_index[name] = _yaw_towards(
+                xy_m, frontiers.centroids_ij[frontier_index], geometry, pc.n_yaws
+            )
     viewpoints = ViewpointSet(
         xy_m=xy_m, frontier_index=frontier_index, values=values, yaw_index=yaw_index
     )
