@@ -8,7 +8,7 @@ from tests.recorder_fixtures import make_run
 
 def test_logging_budget_measures_one_run() -> None:
     records = make_run(0, n_steps=4, scans_per_step=3)
-    budget = logging_budget(lambda: iter(records), rrd=True)
+    budget = logging_budget(lambda: iter(records))
     assert budget.steps == 4
     assert budget.run_s >= 0 and budget.logging_s > budget.mcap_s > 0 and budget.rrd_s > 0
     assert budget.mcap_bytes > 4 * 1000 and budget.rrd_bytes > 4 * 1000

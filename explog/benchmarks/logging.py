@@ -60,19 +60,19 @@ class LoggingBudget:
 def logging_budget(
     make_records: Callable[[], Iterable[Record]],
     *,
-    rrd: bool = True,
     background: bool = False,
 ) -> LoggingBudget:
-    """Run ``make_records()`` once through a RunWriter and measure the logging cost.
+    """Run ``make_records()`` once through a RunWriter (MCAP + .rrd) and measure the logging
+    cost.
 
     ``make_records`` returns the records of one run (e.g. ``lambda: rollout(config)``); they
     are computed lazily inside the loop, so the loop's remaining time is the run itself. Files
-    go to a temporary directory, deleted after. ``background``
-    measures :class:`~recorder.background.BackgroundRunWriter`: then the cost to the run is
-    starting the child, pickling records onto its pipe and waiting for it at close.
+    go to a temporary directory, deleted after. ``background`` measures
+    :class:`~recorder.background.BackgroundRunWriter`: then the cost to the run is starting the
+    child, pickling records onto its pipe and waiting for it at close.
     """
     rerun_import_s = 0.0
-    if rrd and not background and "rerun" not in sys.modules:
+    if not background and "rerun" not in sys.modules:
         t0 = perf_counter()
         import recorder.rrd_writer  # noqa: F401  (imports rerun)
 
@@ -82,12 +82,12 @@ def logging_budget(
         t_start = perf_counter()
         writer: RunWriter | BackgroundRunWriter
         if background:
-            writer = BackgroundRunWriter(folder, name="bench", rrd=rrd, overwrite=True)
+            writer = BackgroundRunWriter(folder, name="bench", rrd=True, overwrite=True)
             writer.wait_ready()  # the child's start-up is a one-off, like the rerun import
             startup_s = perf_counter() - t_start
             t_start = perf_counter()
         else:
-            writer = RunWriter(folder, name="bench", rrd=rrd, overwrite=True)
+            writer = RunWriter(folder, name="bench", rrd=True, overwrite=True)
             startup_s = 0.0
         logging_s = perf_counter() - t_start
         steps = 0
@@ -103,7 +103,7 @@ def logging_budget(
             close_s = perf_counter() - t0
             logging_s += close_s
         total_s = perf_counter() - t_start
-        rrd_bytes = writer.rrd_path.stat().st_size if writer.rrd_path is not None else 0
+        assert writer.rrd_path is not None
         return LoggingBudget(
             steps=steps,
             run_s=total_s - logging_s,
@@ -115,7 +115,7 @@ def logging_budget(
             close_s=close_s,
             background=background,
             mcap_bytes=writer.mcap_path.stat().st_size,
-            rrd_bytes=rrd_bytes,
+            rrd_bytes=writer.rrd_path.stat().st_size,
         )
 
 
@@ -153,10 +153,7 @@ def format_logging_budget(b: LoggingBudget) -> str:
         f"rerun import        {b.rerun_import_s:.3f} s (once per process, not counted)",
         f"MCAP                {b.mcap_bytes_per_step / 1000:.1f} KB/step "
         f"(budget {kb:.0f}: {verdict(b.mcap_bytes_per_step <= BYTES_PER_STEP_BUDGET)})",
+        f".rrd                {b.rrd_bytes_per_step / 1000:.1f} KB/step "
+        f"(budget {kb:.0f}: {verdict(b.rrd_bytes_per_step <= BYTES_PER_STEP_BUDGET)})",
     ]
-    if b.rrd_bytes:
-        lines.append(
-            f".rrd                {b.rrd_bytes_per_step / 1000:.1f} KB/step "
-            f"(budget {kb:.0f}: {verdict(b.rrd_bytes_per_step <= BYTES_PER_STEP_BUDGET)})"
-        )
     return "\n".join(lines)
