@@ -121,7 +121,7 @@ def test_no_file_refers_to_a_path_outside_the_repository() -> None:
         "|".join(["SP" + "EC section", r"SP" + r"EC\.md", r"\.\./shared/", "/wo" + "rk/"])
     )
     skip = {".git", ".venv", "runs", "cache", "__pycache__", "node_modules"}
-    suffixes = {".py", ".md", ".toml", ".txt", ".cfg", ".yaml", ".yml", ".json", ".tex"}
+    suffixes = {".py", ".md", ".toml", ".txt", ".cfg", ".yaml", ".yml", ".json", ".ipynb", ".tex"}
     found = []
     scanned = 0
     for path in ROOT.rglob("*"):
