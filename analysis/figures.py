@@ -17,6 +17,7 @@ import polars as pl
 
 from analysis.loading import Frames
 from analysis.tables import methods_in
+from explorer.config import METHODS
 from explorer.errors import InputError
 from explorer.registry import display_name
 
@@ -84,8 +85,11 @@ def coverage_curves(frames: Frames, counted: pl.DataFrame | None = None) -> pl.D
     return frames.coverage.select("log", "sim_time_s", "coverage").join(ids, on="log")
 
 
-def coverage_grid(curves: pl.DataFrame, *, step_s: float = 1.0) -> pl.DataFrame:
+def coverage_grid(curves: pl.DataFrame, *, step_s: float | None = None) -> pl.DataFrame:
     """Each run's coverage on a common time grid (a run that ended stays at its last value).
+
+    ``step_s`` defaults to about 1/300 of the longest run of each (env, method), at least
+    0.1 s (the scan period) and at most 1 s.
 
     Returns (env, method, t_s, mean, std, n): mean and sample std (ddof = 1; NaN for n = 1)
     over the runs of each (env, method).
@@ -93,7 +97,8 @@ def coverage_grid(curves: pl.DataFrame, *, step_s: float = 1.0) -> pl.DataFrame:
     out = []
     for (env, method), group in curves.group_by("env", "method", maintain_order=True):
         t_end = float(group["sim_time_s"].to_numpy().max())
-        grid = np.arange(0.0, t_end + step_s, step_s)
+        step = step_s if step_s is not None else float(np.clip(t_end / 300, 0.1, 1.0))
+        grid = np.arange(0.0, t_end + step, step)
         runs = []
         for _, run in group.group_by("log", maintain_order=True):
             run = run.sort("sim_time_s")
@@ -130,7 +135,8 @@ def plot_coverage(grid: pl.DataFrame) -> Any:
         rows, cols, figsize=(width, 2.1 * rows), squeeze=False, constrained_layout=True
     )
     methods = methods_in(grid)
-    colors = {m: f"C{i}" for i, m in enumerate(methods)}
+    # One colour per method in every figure: its place in the paper's order.
+    colors = {m: f"C{METHODS.index(m) if m in METHODS else 7 + i}" for i, m in enumerate(methods)}
     for ax, env in zip(axes.flat, envs, strict=False):
         sub = grid.filter(pl.col("env") == env)
         ns = sorted(set(sub["n"]))
@@ -148,11 +154,50 @@ def plot_coverage(grid: pl.DataFrame) -> Any:
         ax.set_visible(False)
     for ax in axes[:, 0]:
         ax.set_ylabel("coverage")
-    handles, labels = axes.flat[0].get_legend_handles_labels()
+    by_label: dict[str, Any] = {}
+    for ax in axes.flat:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            by_label.setdefault(label, handle)
+    labels = [display_name(m) for m in methods if display_name(m) in by_label]
+    handles = [by_label[label] for label in labels]
     handles.append(Patch(color="0.5", alpha=0.3, lw=0))
     labels.append(BAND_LABEL)
     if cols == 1:
         fig.legend(handles, labels, loc="outside right center", frameon=False)
     else:
         fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), frameon=False)
+    return fig
+
+
+def plot_matrices(
+    panels: list[tuple[str, np.ndarray, list[str], list[str]]],
+    *,
+    vmin: float,
+    vmax: float,
+    cmap: str = "viridis",
+    colorbar: str = "",
+    fmt: str = ".2f",
+) -> Any:
+    """Heatmaps side by side, each (title, (R, C) matrix, row names, column names), cells
+    annotated; NaN cells (undefined) left blank and marked with a dash."""
+    plt = pyplot()
+    width = PAPER_WIDTH_IN if len(panels) > 1 else COLUMN_WIDTH_IN
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(width, 3.0), squeeze=False, constrained_layout=True
+    )
+    image = None
+    for ax, (title, matrix, rows, cols) in zip(axes[0], panels, strict=True):
+        image = ax.imshow(matrix, vmin=vmin, vmax=vmax, cmap=cmap)
+        ax.set_xticks(range(len(cols)), [display_name(c) for c in cols], rotation=45)
+        ax.set_yticks(range(len(rows)), [display_name(r) for r in rows])
+        ax.set_title(title)
+        mid = (vmin + vmax) / 2
+        for i in range(matrix.shape[0]):
+            for j in range(matrix.shape[1]):
+                v = matrix[i, j]
+                text = "-" if np.isnan(v) else format(v, fmt)
+                color = "black" if np.isnan(v) or v > mid else "white"
+                ax.text(j, i, text, ha="center", va="center", fontsize=6, color=color)
+    if image is not None:
+        fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label=colorbar)
     return fig

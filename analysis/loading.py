@@ -22,6 +22,7 @@ import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import polars as pl
 
@@ -29,7 +30,7 @@ from analysis import frames as fr
 from explorer.errors import InputError
 from recorder import LogData, read_log
 
-CACHE_VERSION = "1"
+CACHE_VERSION = "2"
 """Bump when a frame's schema or content changes: old entries are then ignored."""
 
 KINDS = ("runs", "steps", "viewpoints", "coverage")
@@ -95,6 +96,10 @@ def file_sha256(path: Path) -> str:
         return hashlib.file_digest(f, "sha256").hexdigest()
 
 
+def _cached_schema(kind: str) -> dict[str, Any]:
+    return {k: v for k, v in _SCHEMAS[kind].items() if k != "log"}
+
+
 def _build(kind: str, log: LogData, sha: str) -> pl.DataFrame:
     if kind == "runs":
         schema = {k: v for k, v in fr.RUN_SCHEMA.items() if k != "log"}
@@ -154,7 +159,10 @@ def load_frames(
             for kind in wanted:
                 file = entry / f"{kind}.parquet"
                 if file.is_file():
-                    got[kind] = pl.read_parquet(file)
+                    cached = pl.read_parquet(file)
+                    # An entry of another schema (a version not bumped) is rebuilt, not used.
+                    if cached.schema == pl.Schema(_cached_schema(kind)):
+                        got[kind] = cached
         missing = [k for k in wanted if k not in got]
         if missing:
             try:

@@ -83,3 +83,41 @@ def curves_command(
         raise InputError(f"no run under {runs} ran to its end; nothing to plot")
     fig = plot_coverage(coverage_grid(coverage_curves(frames, selection.counted)))
     print(f"wrote {save_figure(fig, out, overwrite=overwrite)}")
+
+
+@app.command("analyze")
+@handles_input_errors
+def analyze_command(
+    runs: Annotated[Path, typer.Argument(help="Folder searched (recursively) for .mcap logs.")],
+    out: Annotated[Path, typer.Option(help="Report folder (report.md, tables, figures).")],
+    overwrite: Annotated[bool, typer.Option(help="Replace files of an existing report.")] = False,
+    allow_mixed: Annotated[
+        bool, typer.Option(help="Pool runs of different code versions, weights or setups.")
+    ] = False,
+    cache_dir: Annotated[
+        Path | None,
+        typer.Option(help="Parquet cache folder (default $EXPLOG_CACHE_DIR or ~/.cache/explog)."),
+    ] = None,
+    cache: Annotated[bool, typer.Option(help="Use and fill the Parquet cache.")] = True,
+    progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True,
+) -> None:
+    """Table II, details, paired statistics, metric comparison and figures, with a report.md
+    that embeds the figures and states what was excluded and why."""
+    from analysis.report import analyze
+
+    report = analyze(
+        runs,
+        out,
+        overwrite=overwrite,
+        allow_mixed=allow_mixed,
+        cache_dir=cache_dir,
+        use_cache=cache,
+        progress=progress,
+    )
+    sel = report.selection
+    for row in sel.excluded.iter_rows(named=True):
+        print(f"excluded {row['log']}: {row['reason']}", file=sys.stderr)
+    print(
+        f"wrote {len(report.files)} files to {report.out} ({report.logs} logs: "
+        f"{len(sel.counted)} counted, {len(sel.excluded)} excluded); see {report.out / 'report.md'}"
+    )

@@ -1,0 +1,169 @@
+"""Compare the metrics on the same decisions, from runs made with ``--score-all``.
+
+At every decision of such a run each metric scored every viewpoint, so each metric's choice
+can be replayed with the planner's rule (method section 4; :func:`analysis.frames.
+metric_choice`): best viewpoint of each frontier by the metric's value, then the frontier of
+highest utility ``value * exp(-lambda * path cost)``. From these:
+
+- :func:`choices` -- per decision, the frontier each metric would have chosen;
+- :func:`agreement` -- for each pair of metrics, the fraction of decisions they agree on;
+- :func:`rank_correlations` -- Kendall's tau-b and Spearman's rho of two metrics' viewpoint
+  values over one step's viewpoints, averaged over steps (a step where either metric is
+  constant, e.g. I_n, leaves the pair undefined there);
+- :func:`regret` -- what the run's goal frontier costs under every metric m: m's utility of
+  its own choice minus m's utility of the run's frontier (each frontier valued at m's best
+  viewpoint there), absolute and relative to the former. Zero where m agrees with the run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import polars as pl
+
+from analysis.tables import methods_in
+
+
+def decisions(viewpoints: pl.DataFrame, runs: pl.DataFrame) -> pl.DataFrame:
+    """The viewpoint rows of the score-all runs among ``runs``, at steps with a goal."""
+    ids = runs.filter(pl.col("score_all")).select("log", "env", "method")
+    vp = viewpoints.join(ids, on="log")
+    with_goal = vp.filter(pl.col("chosen")).select("log", "step").unique()
+    return vp.join(with_goal, on=["log", "step"])
+
+
+def frontier_values(vp: pl.DataFrame) -> pl.DataFrame:
+    """Per (log, step, metric, frontier): the utility of the metric's best viewpoint there."""
+    return (
+        vp.sort("log", "step", "metric", "frontier", "viewpoint")
+        .group_by("log", "step", "metric", "frontier", maintain_order=True)
+        .agg(pl.col("utility").get(pl.col("value").arg_max()).alias("frontier_utility"))
+    )
+
+
+def choices(vp: pl.DataFrame) -> pl.DataFrame:
+    """Long: (log, env, method, step, metric, frontier, run_frontier) per decision x metric."""
+    run = vp.filter(pl.col("chosen")).select(
+        "log", "step", pl.col("frontier").alias("run_frontier")
+    )
+    run = run.unique(["log", "step"])
+    own = vp.filter(pl.col("metric_choice")).select(
+        "log", "env", "method", "step", "metric", "frontier", "utility"
+    )
+    return own.join(run, on=["log", "step"]).sort("log", "step", "metric")
+
+
+def choices_wide(chosen: pl.DataFrame) -> pl.DataFrame:
+    """One row per decision: the run's frontier and one column per metric's choice."""
+    metrics = methods_in(chosen, "metric")
+    wide = chosen.pivot(
+        on="metric", index=["log", "env", "method", "step", "run_frontier"], values="frontier"
+    )
+    return wide.select("log", "env", "method", "step", "run_frontier", *metrics)
+
+
+def agreement(chosen: pl.DataFrame) -> pl.DataFrame:
+    """Long (metric_a, metric_b, agreement, decisions): share of decisions choosing the same
+    frontier, over the decisions where both metrics were scored."""
+    a = chosen.select("log", "step", pl.col("metric").alias("metric_a"), pl.col("frontier"))
+    b = chosen.select("log", "step", pl.col("metric").alias("metric_b"), pl.col("frontier"))
+    pairs = a.join(b, on=["log", "step"], suffix="_b")
+    return (
+        pairs.group_by("metric_a", "metric_b")
+        .agg(
+            (pl.col("frontier") == pl.col("frontier_b")).mean().alias("agreement"),
+            pl.len().alias("decisions"),
+        )
+        .sort("metric_a", "metric_b")
+    )
+
+
+def _tau_b(x: np.ndarray, y: np.ndarray) -> float:
+    from scipy.stats import kendalltau
+
+    if np.ptp(x) == 0 or np.ptp(y) == 0:
+        return math.nan
+    return float(kendalltau(x, y).statistic)
+
+
+def rank_correlations(vp: pl.DataFrame) -> pl.DataFrame:
+    """Long (metric_a, metric_b, kendall_tau, spearman_rho, steps): means over the steps where
+    the pair is defined (at least 3 viewpoints, neither metric constant)."""
+    from scipy.stats import rankdata
+
+    sums: dict[tuple[str, str], list[float]] = {}
+    for _, step in vp.sort("viewpoint").group_by("log", "step", maintain_order=True):
+        table = step.pivot(on="metric", index="viewpoint", values="value").drop("viewpoint")
+        if table.height < 3:
+            continue
+        names = table.columns
+        values = table.to_numpy().T  # (M, V)
+        ranks = rankdata(values, axis=1)
+        for i, a in enumerate(names):
+            for j, b in enumerate(names):
+                if j < i:
+                    continue
+                if np.ptp(values[i]) == 0 or np.ptp(values[j]) == 0:
+                    continue
+                rho = float(np.corrcoef(ranks[i], ranks[j])[0, 1])
+                tau = 1.0 if i == j else _tau_b(values[i], values[j])
+                acc = sums.setdefault((a, b), [0.0, 0.0, 0.0])
+                acc[0] += tau
+                acc[1] += rho
+                acc[2] += 1
+    rows = []
+    for (a, b), (tau, rho, n) in sums.items():
+        for x, y in {(a, b), (b, a)}:
+            rows.append((x, y, tau / n, rho / n, int(n)))
+    schema = {
+        "metric_a": pl.String,
+        "metric_b": pl.String,
+        "kendall_tau": pl.Float64,
+        "spearman_rho": pl.Float64,
+        "steps": pl.Int64,
+    }
+    return pl.DataFrame(rows, schema=schema, orient="row").sort("metric_a", "metric_b")
+
+
+def regret(vp: pl.DataFrame) -> pl.DataFrame:
+    """Per decision x metric: regret of the run's goal frontier under that metric."""
+    chosen = choices(vp)
+    fv = frontier_values(vp)
+    run_value = chosen.join(
+        fv.rename({"frontier": "run_frontier", "frontier_utility": "run_utility"}),
+        on=["log", "step", "metric", "run_frontier"],
+    )
+    return run_value.with_columns(
+        (pl.col("utility") - pl.col("run_utility")).alias("regret"),
+    ).with_columns(
+        pl.when(pl.col("utility") > 0)
+        .then(pl.col("regret") / pl.col("utility"))
+        .otherwise(0.0)
+        .alias("relative_regret")
+    )
+
+
+def regret_summary(per_decision: pl.DataFrame) -> pl.DataFrame:
+    """Per (env, run method, metric): decisions, mean relative and absolute regret, and the
+    share of decisions where the metric agrees with the run (zero regret)."""
+    return (
+        per_decision.group_by("env", "method", "metric")
+        .agg(
+            pl.len().alias("decisions"),
+            pl.col("relative_regret").mean().alias("relative_regret_mean"),
+            pl.col("regret").mean().alias("regret_mean"),
+            (pl.col("frontier") == pl.col("run_frontier")).mean().alias("agrees"),
+        )
+        .sort("env", "method", "metric")
+    )
+
+
+def square(long: pl.DataFrame, value: str, names: list[str]) -> np.ndarray:
+    """(M, M) matrix of ``value`` indexed by ``names`` (NaN where a pair is missing)."""
+    out = np.full((len(names), len(names)), np.nan)
+    index = {n: i for i, n in enumerate(names)}
+    for row in long.iter_rows(named=True):
+        if row["metric_a"] in index and row["metric_b"] in index:
+            out[index[row["metric_a"]], index[row["metric_b"]]] = row[value]
+    return out
