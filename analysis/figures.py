@@ -17,7 +17,7 @@ import polars as pl
 
 from analysis.loading import Frames
 from analysis.tables import methods_in
-from explorer.config import METHODS
+from explorer import registry
 from explorer.errors import InputError
 from explorer.registry import display_name
 
@@ -136,7 +136,8 @@ def plot_coverage(grid: pl.DataFrame) -> Any:
     )
     methods = methods_in(grid)
     # One colour per method in every figure: its place in the paper's order.
-    colors = {m: f"C{METHODS.index(m) if m in METHODS else 7 + i}" for i, m in enumerate(methods)}
+    order = registry.names()
+    colors = {m: f"C{order.index(m) if m in order else i}" for i, m in enumerate(methods)}
     for ax, env in zip(axes.flat, envs, strict=False):
         sub = grid.filter(pl.col("env") == env)
         ns = sorted(set(sub["n"]))
