@@ -109,8 +109,9 @@ def log_is_complete(log: LogData) -> bool:
 
 def as_stored(log: LogData) -> LogData:
     """The log with its predictions reduced to the cells the current format stores (the
-    others NaN, as a log of this format reads back): records of logs written in another
-    record schema then compare with a new log's."""
+    others NaN, as a log of this format reads back) and without the scan beams (record
+    schema 1.2 on): records of logs written in another record schema then compare with a new
+    log's on what both hold."""
     from recorder.codec import kept_cells
 
     steps = []
@@ -123,7 +124,7 @@ def as_stored(log: LogData) -> LogData:
                 p, mean=np.where(kept, p.mean, nan), variance=np.where(kept, p.variance, nan)
             )
             st = replace(st, prediction=p)
-        steps.append(st)
+        steps.append(replace(st, scan_ranges_m=None))
     return replace(log, steps=steps)
 
 

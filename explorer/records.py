@@ -19,7 +19,7 @@ import numpy as np
 from explorer import registry
 from explorer.mapping.grid import GridGeometry
 
-RECORD_SCHEMA_VERSION = "1.1"
+RECORD_SCHEMA_VERSION = "1.2"
 """major.minor of the record layout; a reader refuses an unknown major version."""
 
 

@@ -96,7 +96,7 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
                 "scan_ranges_m",
                 14,
                 "(B,) float64 ranges of the latest scan's beams, NaN = no return; absent if "
-                "not recorded (schema 1.0)",
+                "not recorded (schema 1.0 and 1.1)",
             ),
         ),
     ),
