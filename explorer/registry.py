@@ -48,6 +48,17 @@ class MetricSpec:
     (flat cell indices; ``feat`` the per-cell feature table of
     :mod:`explorer.metrics.kernels`), for metrics outside the fused pass."""
 
+    @property
+    def unit(self) -> str:
+        """Unit of the metric's values, for plot names (the Rerun recording's plots)."""
+        if self.beam_map is BeamMap.NONE:
+            return "1"  # I_n: every viewpoint scores 1
+        if self.name in ("I_m", "PI_m"):
+            return "nats"
+        if self.name in ("PI_var1", "PI_var2"):
+            return "variance sum"
+        return "cells"
+
 
 _SHIPPED = (
     MetricSpec("I_n", "$I_n$", False, BeamMap.NONE, False, None),
