@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from recorder import LogData
 from recorder.provenance import cpu_info, git_commit, package_versions
@@ -21,12 +22,25 @@ SIMULATION_PACKAGES = (*NUMERIC_PACKAGES, "pymunk")
 """... and, for a re-simulation, the physics engine too (torch is added for the network)."""
 
 
+def recorded_facts(log: LogData) -> dict[str, Any]:
+    """What the writer recorded about itself: the metadata record, and the provenance and
+    inputs records where the log's format has them (they take precedence)."""
+    out: dict[str, Any] = dict(log.metadata)
+    for name in ("provenance", "inputs"):
+        extra = getattr(log.start, name, None)
+        if isinstance(extra, Mapping):
+            out.update(extra)
+    return out
+
+
 def recorded_versions(log: LogData) -> dict[str, str]:
     """Package versions the writer recorded ({} if the log has none)."""
-    try:
-        versions = json.loads(log.metadata.get("package_versions", "{}"))
-    except ValueError:
-        return {}
+    versions: Any = recorded_facts(log).get("package_versions", {})
+    if isinstance(versions, str):
+        try:
+            versions = json.loads(versions)
+        except ValueError:
+            return {}
     return {str(k): str(v) for k, v in versions.items()} if isinstance(versions, dict) else {}
 
 
@@ -44,7 +58,7 @@ def platform_differences(log: LogData, packages: Sequence[str]) -> tuple[str, ..
         was, now = recorded.get(name, "unrecorded"), here.get(name, "absent")
         if was != now:
             out.append(f"{name} {was} in the log, {now} here")
-    cpu_was, cpu_now = _cpu_model(log.metadata.get("cpu", "")), _cpu_model(cpu_info())
+    cpu_was, cpu_now = _cpu_model(str(recorded_facts(log).get("cpu", ""))), _cpu_model(cpu_info())
     if cpu_was != cpu_now:
         out.append(f"CPU {cpu_was or 'unrecorded'} in the log, {cpu_now} here")
     return tuple(out)
@@ -52,7 +66,7 @@ def platform_differences(log: LogData, packages: Sequence[str]) -> tuple[str, ..
 
 def code_difference(log: LogData) -> str | None:
     """A phrase if the log was written by another commit (or a modified tree) than this one."""
-    was, now = log.metadata.get("git_commit", ""), git_commit()
+    was, now = str(recorded_facts(log).get("git_commit", "")), git_commit()
     if was and was == now and not was.endswith("-dirty"):
         return None
     return f"written by git {was or 'unknown'}, this tree is {now or 'unknown'}"
@@ -60,5 +74,5 @@ def code_difference(log: LogData) -> str | None:
 
 def recorded_weights_sha256(log: LogData) -> str | None:
     """sha256 of the prediction weights the run used, where the log records it."""
-    value = log.metadata.get("weights_sha256")
-    return value or None
+    value = recorded_facts(log).get("weights_sha256")
+    return str(value) if value else None

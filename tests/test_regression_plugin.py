@@ -27,6 +27,11 @@ LOGS = ROOT / "datasets" / "reference_logs"
 FIXTURE = ROOT / "datasets" / "sweep_fixture"
 ENV1 = LOGS / "env1_I_m_s0.mcap"
 
+REGENERATE = (
+    "if the change of the runs is intended, regenerate the stored logs on a clean tree with the "
+    "commands in datasets/README.md (reference_logs, sweep_fixture)"
+)
+
 USER_TEST = """\
 from explog.testing import assert_recomputes
 def test_log_recomputes(explog_log):
@@ -36,7 +41,10 @@ def test_log_recomputes(explog_log):
 
 @pytest.mark.explog_logs("datasets/reference_logs", "datasets/sweep_fixture")
 def test_stored_logs_recompute(explog_log: Path) -> None:
-    assert_recomputes(explog_log)
+    try:
+        assert_recomputes(explog_log)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}\n{REGENERATE}") from None
 
 
 @pytest.mark.slow
@@ -46,7 +54,10 @@ def test_stored_logs_recompute(explog_log: Path) -> None:
     "datasets/sweep_fixture/two_rooms/I_n/seed1/run.mcap",
 )
 def test_stored_logs_reproduce(explog_log: Path) -> None:
-    assert_reproduces(explog_log)
+    try:
+        assert_reproduces(explog_log)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}\n{REGENERATE}") from None
 
 
 @pytest.mark.explog_logs("datasets/sweep_fixture")
@@ -240,3 +251,12 @@ def test_reproduce_names_the_first_differing_step_channel_and_field(
     junk = _cli("reproduce", str(tmp_path / "junk.mcap"))
     assert junk.exit_code == 2 and junk.output.count("explog: error:") == 1
     assert _cli("reproduce", str(ENV1), "--mode", "fuzzy").exit_code == 2
+
+
+def test_reproduce_refuses_weights_other_than_the_logs(monkeypatch: pytest.MonkeyPatch) -> None:
+    import explog.reproduce
+
+    monkeypatch.setattr(explog.reproduce, "recorded_weights_sha256", lambda log: "0" * 64)
+    r = _cli("reproduce", str(FIXTURE / "two_rooms" / "PI_var1" / "seed0" / "run.mcap"))
+    assert r.exit_code == 2 and "the log's run used 000000000000" in r.output
+    assert r.output.count("explog: error:") == 1
