@@ -28,11 +28,11 @@ import polars as pl
 from matplotlib_inline.backend_inline import set_matplotlib_formats
 
 import analysis
+from analysis import compare
 from analysis.aggregate import exploration_table, select_runs
-from analysis.figures import coverage_curves, coverage_grid, plot_coverage
-from analysis.tables import details, table2
-from explorer.registry import SHIPPED_METRICS as METHODS
-from explorer.registry import display_name
+from analysis.figures import coverage_curves, coverage_grid, plot_coverage, plot_matrices
+from analysis.stats import paired_tests
+from analysis.tables import details, methods_in, table2
 
 set_matplotlib_formats("png")  # figures inline (analysis draws them with the Agg backend)
 pl.Config.set_tbl_cols(-1)  # show every column
@@ -71,6 +71,20 @@ print(f"\nexcluded runs: {len(selection.excluded)}")
 selection.excluded
 
 # %% [markdown]
+# ### Paired statistics
+#
+# Trials are matched by seed (same start pose, same noise stream) across methods. Per
+# environment: the Wilcoxon signed-rank test of PI_m against each other method, Holm-corrected
+# within that family of six, and a seeded bootstrap 95% interval of the mean paired difference
+# (method minus PI_m, simulated s). Three seeds cannot make any difference significant; the
+# cell shows how the numbers come out, not a finding.
+
+# %%
+paired_tests(selection.counted).select(
+    "env", "method", "pairs", "mean_diff_s", "ci_low_s", "ci_high_s", "p_value", "p_holm"
+)
+
+# %% [markdown]
 # ## Fig. 5: coverage against simulated time
 #
 # Mean over the counted trials of each method, band = +- one sample standard deviation.
@@ -84,131 +98,84 @@ fig
 # ## Which goal would each metric have chosen?
 #
 # With `--score-all` every candidate viewpoint of every decision is scored with all seven
-# metrics. `load_viewpoints` gives one row per viewpoint x metric, with the utility
-# `I * exp(-lambda * path cost)` and `metric_choice`: the viewpoint that metric would have
-# chosen by the planner's own rule. Two metrics *agree* at a decision when they would have sent
-# the robot to the same viewpoint (and, more coarsely, to the same frontier). In the two-room
-# fixture most decisions offer one or two frontiers, so frontier agreement is high; the
-# viewpoint a metric picks within a frontier separates them.
+# metrics, so each metric's choice can be replayed with the planner's own rule
+# (`analysis.compare`): its best viewpoint of each frontier, then the frontier of highest
+# utility `I * exp(-lambda * path cost)`. Two metrics *agree* at a decision when they would have
+# sent the robot to the same frontier. In the two-room fixture nearly every decision offers a
+# single frontier, so frontier agreement is close to 1; the viewpoint a metric picks within the
+# frontier (computed here from `load_viewpoints` directly) separates them.
 
 # %%
-vp = frames.viewpoints
-chosen_rows = vp.filter(pl.col("metric_choice")).select(
-    "log", "step", "metric", "frontier", "viewpoint"
-)
-by_frontier = chosen_rows.pivot(on="metric", index=["log", "step"], values="frontier")
-by_viewpoint = chosen_rows.pivot(on="metric", index=["log", "step"], values="viewpoint")
-metrics = [m for m in METHODS if m in by_frontier.columns]
-frontier_counts = frames.steps.select("log", "step", "frontiers")
-several = by_frontier.join(frontier_counts, on=["log", "step"]).filter(pl.col("frontiers") > 1)
+vp = compare.decisions(frames.viewpoints, selection.counted)
+chosen = compare.choices(vp)
+metrics = methods_in(chosen, "metric")
+wide = compare.choices_wide(chosen)
+several = wide.join(frames.steps.select("log", "step", "frontiers"), on=["log", "step"])
 print(
-    f"{len(by_frontier)} decisions with a goal, from {by_frontier['log'].n_unique()} runs; "
-    f"{len(several)} of them with more than one frontier"
+    f"{wide.height} decisions with a goal, from {wide['log'].n_unique()} runs; "
+    f"{several.filter(pl.col('frontiers') > 1).height} of them with more than one frontier"
 )
+same_frontier = compare.square(compare.agreement(chosen), "agreement", metrics)
 
-
-def agreement_matrix(choices: pl.DataFrame) -> np.ndarray:
-    return np.array([[float((choices[a] == choices[b]).mean()) for b in metrics] for a in metrics])
-
-
-same_viewpoint = agreement_matrix(by_viewpoint)
-same_frontier = agreement_matrix(by_frontier)
+by_viewpoint = (
+    vp.filter(pl.col("metric_choice"))
+    .pivot(on="metric", index=["log", "step"], values="viewpoint")
+    .select(metrics)
+)
+same_viewpoint = np.array(
+    [[float((by_viewpoint[a] == by_viewpoint[b]).mean()) for b in metrics] for a in metrics]
+)
 pl.DataFrame(
     {"metric": metrics, **{b: same_viewpoint[:, j].round(3) for j, b in enumerate(metrics)}}
 )
 
 # %%
-from analysis.figures import pyplot  # noqa: E402
-
-plt = pyplot()
-names = [display_name(m) for m in metrics]
-fig, axes = plt.subplots(1, 2, figsize=(7.0, 3.3), constrained_layout=True)
-for ax, matrix, title in (
-    (axes[0], same_viewpoint, "same viewpoint"),
-    (axes[1], same_frontier, "same frontier"),
-):
-    image = ax.imshow(matrix, vmin=0, vmax=1, cmap="viridis")
-    ax.set_xticks(range(len(metrics)), names, rotation=45, ha="right")
-    ax.set_yticks(range(len(metrics)), names)
-    for i in range(len(metrics)):
-        for j in range(len(metrics)):
-            color = "black" if matrix[i, j] > 0.6 else "white"
-            ax.text(j, i, f"{matrix[i, j]:.2f}", ha="center", va="center", fontsize=6, color=color)
-    ax.set_title(f"Agreement: {title}")
-fig.colorbar(image, ax=axes, label="fraction of decisions", shrink=0.8)
-fig
+plot_matrices(
+    [
+        ("same goal frontier", same_frontier, metrics, metrics),
+        ("same goal viewpoint", same_viewpoint, metrics, metrics),
+    ],
+    vmin=0.0,
+    vmax=1.0,
+    colorbar="share of decisions",
+)
 
 # %% [markdown]
 # ## Rank correlation of the viewpoint scores
 #
 # Per decision, how similarly two metrics rank the candidate viewpoints: Kendall's tau-b and
 # Spearman's rho of their values, averaged over the decisions with at least three viewpoints.
-# I_n scores every viewpoint 1, so it has no ranking and is left out.
-
+# I_n scores every viewpoint 1, so it has no ranking: its cells are undefined (dashes).
 
 # %%
-def kendall_tau_b(x: np.ndarray, y: np.ndarray) -> float:
-    """Kendall's tau-b (ties in either ranking handled), NaN when either is constant."""
-    i, j = np.triu_indices(len(x), k=1)
-    dx, dy = np.sign(x[i] - x[j]), np.sign(y[i] - y[j])
-    n0 = len(i)
-    tx, ty = int((dx == 0).sum()), int((dy == 0).sum())
-    denom = np.sqrt(float(n0 - tx) * float(n0 - ty))
-    return float((dx * dy).sum() / denom) if denom > 0 else float("nan")
-
-
-def spearman(x: np.ndarray, y: np.ndarray) -> float:
-    rx = pl.Series(x).rank("average").to_numpy()
-    ry = pl.Series(y).rank("average").to_numpy()
-    if rx.std() == 0 or ry.std() == 0:
-        return float("nan")
-    return float(np.corrcoef(rx, ry)[0, 1])
-
-
-ranked = [m for m in metrics if m != "I_n"]
-wide = vp.pivot(on="metric", index=["log", "step", "viewpoint"], values="value")
-rows = []
-for _key, group in wide.group_by("log", "step"):
-    if len(group) < 3:
-        continue
-    for ia, a in enumerate(ranked):
-        for b in ranked[ia + 1 :]:
-            x, y = group[a].to_numpy(), group[b].to_numpy()
-            rows.append(
-                {"a": a, "b": b, "kendall": kendall_tau_b(x, y), "spearman": spearman(x, y)}
-            )
-correlation = (
-    pl.DataFrame(rows)
-    .group_by("a", "b")
-    .agg(
-        pl.len().alias("decisions"),
-        pl.col("kendall").drop_nans().mean().alias("kendall_tau_b"),
-        pl.col("spearman").drop_nans().mean().alias("spearman_rho"),
-    )
-    .sort("kendall_tau_b", descending=True)
+ranks = compare.rank_correlations(vp)
+plot_matrices(
+    [
+        ("Kendall tau-b", compare.square(ranks, "kendall_tau", metrics), metrics, metrics),
+        ("Spearman rho", compare.square(ranks, "spearman_rho", metrics), metrics, metrics),
+    ],
+    vmin=-1.0,
+    vmax=1.0,
+    colorbar="mean over decisions",
 )
-correlation
+
+# %%
+ranks.filter(pl.col("metric_a") < pl.col("metric_b")).sort("kendall_tau", descending=True)
 
 # %% [markdown]
 # ## Regret of each run's own choice under the other metrics
 #
-# At each decision, the utility the run's chosen viewpoint has under metric M, against the
-# utility of the viewpoint M itself would have chosen: `regret = 1 - U_M(chosen) / U_M(M's
-# choice)` (0: M would have done no better; the diagonal is 0 by construction). Rows: the
-# run's method; columns: the metric that judges it; mean over decisions.
+# For every decision and metric m: m's utility of its own choice minus m's utility of the
+# frontier the run chose (each frontier valued at m's best viewpoint there), relative to the
+# former; 0 where m agrees with the run. Rows: the run's method; columns: the judging metric;
+# mean over the decisions. With a single frontier at all but one decision of the two-room
+# fixture, this frontier-level regret is 0 nearly everywhere; on a larger plan (a `--score-all`
+# sweep of `datasets/environments/env1.json`, say) it separates the metrics.
 
 # %%
-method_of = runs.select("log", "method")
-judged = (
-    vp.group_by("log", "step", "metric")
-    .agg(
-        pl.col("utility").filter(pl.col("chosen")).first().alias("u_chosen"),
-        pl.col("utility").filter(pl.col("metric_choice")).first().alias("u_own"),
-    )
-    .filter(pl.col("u_own") > 0)
-    .with_columns((1 - pl.col("u_chosen") / pl.col("u_own")).alias("regret"))
-    .join(method_of, on="log")
-)
-regret = judged.pivot(on="metric", index="method", values="regret", aggregate_function="mean")
-regret = regret.sort(pl.col("method").replace_strict({m: i for i, m in enumerate(METHODS)}))
-regret.select("method", *[pl.col(m).round(3) for m in metrics if m in regret.columns])
+summary = compare.regret_summary(compare.regret(vp))
+regret = summary.pivot(on="metric", index="method", values="relative_regret_mean")
+regret = regret.join(
+    pl.DataFrame({"method": metrics, "_order": list(range(len(metrics)))}), on="method"
+).sort("_order")
+regret.select("method", *[pl.col(m).round(3) for m in metrics])

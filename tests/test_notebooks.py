@@ -66,8 +66,8 @@ def test_sweep_notebook_shows_table_ii_fig_5_and_the_metric_comparison() -> None
     assert "| two_rooms |" in text and "3/3" in text  # Table II: 3 of 3 trials finished
     assert "excluded runs: 0" in text
     assert "decisions with a goal, from 21 runs" in text
-    assert "kendall_tau_b" in text and "spearman_rho" in text
-    assert _images(nb) == 2  # Fig. 5 and the agreement matrix
+    assert "kendall_tau" in text and "spearman_rho" in text and "p_holm" in text
+    assert _images(nb) == 3  # Fig. 5, agreement, rank correlation
 
 
 @pytest.mark.slow
