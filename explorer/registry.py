@@ -47,6 +47,8 @@ class MetricSpec:
     """A numba-compiled ``f(feat, idx, n) -> float`` over the first n cells ``idx`` of a beam
     (flat cell indices; ``feat`` the per-cell feature table of
     :mod:`explorer.metrics.kernels`), for metrics outside the fused pass."""
+    unit: str = "1"
+    """Unit of the metric's values, for plot names (e.g. ``nats``)."""
 
     @property
     def unit(self) -> str:
@@ -62,12 +64,12 @@ class MetricSpec:
 
 _SHIPPED = (
     MetricSpec("I_n", "$I_n$", False, BeamMap.NONE, False, None),
-    MetricSpec("I_v", "$I_v$", False, BeamMap.CURRENT, True, 0),
-    MetricSpec("I_m", "$I_m$", False, BeamMap.CURRENT, False, 4),
-    MetricSpec("PI_v", "$PI_v$", True, BeamMap.PREDICTION, True, 1),
-    MetricSpec("PI_var1", "$PI_{var1}$", True, BeamMap.CURRENT, True, 2),
-    MetricSpec("PI_var2", "$PI_{var2}$", True, BeamMap.PREDICTION, True, 3),
-    MetricSpec("PI_m", "$PI_m$", True, BeamMap.PREDICTION, False, 5),
+    MetricSpec("I_v", "$I_v$", False, BeamMap.CURRENT, True, 0, unit="cells"),
+    MetricSpec("I_m", "$I_m$", False, BeamMap.CURRENT, False, 4, unit="nats"),
+    MetricSpec("PI_v", "$PI_v$", True, BeamMap.PREDICTION, True, 1, unit="cells"),
+    MetricSpec("PI_var1", "$PI_{var1}$", True, BeamMap.CURRENT, True, 2, unit="variance sum"),
+    MetricSpec("PI_var2", "$PI_{var2}$", True, BeamMap.PREDICTION, True, 3, unit="variance sum"),
+    MetricSpec("PI_m", "$PI_m$", True, BeamMap.PREDICTION, False, 5, unit="nats"),
 )
 
 SHIPPED_METRICS: tuple[str, ...] = tuple(m.name for m in _SHIPPED)
