@@ -12,7 +12,8 @@ $(STAMP): pyproject.toml
 	# The CPU build of torch is pinned and installed first: an open-ended torch
 	# requirement would pull a multi-GB CUDA build.
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e '.[dev,notebooks]'
+	# Extras: notebooks (executed by the tests) and ray (`explog sweep --executor ray` and its test).
+	$(BIN)/python -m pip install -q -e '.[dev,notebooks,ray]'
 	touch $(STAMP)
 
 setup: $(STAMP)

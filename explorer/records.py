@@ -245,6 +245,9 @@ class RunStart:
     record_schema_version: str = RECORD_SCHEMA_VERSION
     seed: int = 0  # the run seed (viewers name recordings by plan, method and seed)
     plan_name: str = "run"  # the plan file's stem, e.g. "env1"
+    provenance: Mapping[str, str] = field(default_factory=dict)
+    """Hashes the result depends on (config, package sources, weights) and the git commit;
+    filled by the composition root (explog/provenance.py), empty from a bare rollout."""
 
     @staticmethod
     def of(

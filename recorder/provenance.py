@@ -95,6 +95,9 @@ def run_metadata(start: RunStart) -> dict[str, str]:
         "metrics": json.dumps(list(start.metrics)),
         "package_versions": json.dumps(dict(package_versions())),
         "git_commit": git_commit(),
+        # config, source and weights hashes (explog/provenance.py), also on their own
+        "provenance": json.dumps(dict(start.provenance), sort_keys=True),
+        **{k: str(v) for k, v in start.provenance.items() if k != "git_commit"},
         "cpu": cpu_info(),
         "platform": platform.platform(),
     }

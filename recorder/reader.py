@@ -98,6 +98,7 @@ def _start_from_metadata(path: Path, meta: Mapping[str, str]) -> RunStart:
             geometry=GridGeometry(**json.loads(meta["geometry"])),
             metrics=tuple(json.loads(meta["metrics"])),
             record_schema_version=version,
+            provenance=json.loads(meta.get("provenance", "{}")),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{path}: explog metadata is incomplete or corrupt ({exc})") from None

@@ -11,8 +11,8 @@ import pytest
 from typer.testing import CliRunner
 
 from explog.cli import app
-from explog.commands.sweep import parse_seeds, sweep_jobs
-from explog.sweep import is_done, run_sweep
+from explog.commands.sweep import parse_seeds
+from explog.sweep import is_done, run_sweep, sweep_jobs
 from explorer.errors import InputError
 
 runner = CliRunner()
@@ -122,9 +122,10 @@ def test_existing_run_is_not_overwritten(two_rooms_path: Path, tmp_path: Path) -
 
 def test_sweep_skips_finished_runs(two_rooms_path: Path, tmp_path: Path) -> None:
     jobs = sweep_jobs([two_rooms_path], ["I_n", "I_v"], [0], tmp_path, score_all=False)
-    assert len(run_sweep(jobs, workers=1)) == 2
+    assert len(run_sweep(jobs, workers=1).ran) == 2
     assert all(is_done(j) for j in jobs)
-    assert run_sweep(jobs, workers=1) == []
+    again = run_sweep(jobs, workers=1)
+    assert again.ran == [] and len(again.already_done) == 2
     result = runner.invoke(app, ["table", str(tmp_path)])
     assert result.exit_code == 0 and "| two_rooms |" in result.output
     (jobs[0].out_dir / "run.mcap").write_bytes(b"changed")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -12,8 +12,9 @@ from explog.app import app, handles_input_errors
 from explorer.errors import InputError
 
 
-def print_table(runs: Path, *, allow_mixed: bool = False) -> None:
-    """Table II and its details on stdout; what was excluded (and warnings) on stderr."""
+def print_table(runs: Path | list[Path], *, allow_mixed: bool = False) -> None:
+    """Table II, its details and the runs' provenance on stdout; what was excluded (and
+    warnings) on stderr. ``runs``: a folder (searched recursively) or a list of logs."""
     from analysis import find_logs, load_runs
     from analysis.aggregate import exploration_table, select_runs
     from analysis.tables import details, table2
@@ -33,6 +34,18 @@ def print_table(runs: Path, *, allow_mixed: bool = False) -> None:
     print(text.markdown())
     print()
     print(details(table).markdown())
+    print()
+    print(provenance_lines(selection.counted))
+
+
+def provenance_lines(counted: Any) -> str:
+    """One line per distinct (code version, weights) of the counted runs, with counts: the
+    code version is the sha256 of the package sources (the git commit for older logs)."""
+    lines = ["provenance of the counted runs (code version = source sha256, weights sha256):"]
+    groups = counted.group_by("code_version", "weights").len().sort("code_version", "weights")
+    for code, weights, n in groups.iter_rows():
+        lines.append(f"  {n} runs: code {code[:16] or 'unknown'}, weights {weights[:16] or '-'}")
+    return "\n".join(lines)
 
 
 @app.command("table")

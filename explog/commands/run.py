@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -16,7 +17,7 @@ from explog.progress import RunProgress
 from explorer.config import RunConfig, with_values
 from explorer.errors import InputError
 from explorer.paths import resolve_data_path
-from explorer.records import RunStatus, RunSummary
+from explorer.records import RunStart, RunStatus, RunSummary
 
 if TYPE_CHECKING:
     from recorder.rrd_writer import Live
@@ -76,6 +77,7 @@ def run_experiment(
     progress: bool = False,
     background: bool = True,
     live: Live | None = None,
+    provenance: Mapping[str, str] | None = None,
 ) -> RunResult:
     """Explore with ``config`` and write ``out_dir/NAME.mcap`` (+ ``NAME.rrd``).
 
@@ -83,7 +85,12 @@ def run_experiment(
     parallelism already comes from processes, write inline. ``live`` also streams the
     recording to a Rerun viewer (then the writer runs inline, so that a served stream lives
     in this process).
+    ``provenance`` (the hashes of :func:`explog.provenance.run_provenance`, computed here if
+    None) goes into the log.
     """
+    import dataclasses
+
+    from explog.provenance import run_provenance
     from explog.signals import stop_on_signals
     from explorer.rollout import rollout
     from explorer.world.floorplan import load_plan
@@ -92,6 +99,8 @@ def run_experiment(
     with stop_on_signals() as stop:
         plan = load_plan(config.env_path)
         predictor = load_predictor(config)
+        if provenance is None:
+            provenance = run_provenance(config)
         writer: RunWriter | BackgroundRunWriter
         if live is not None:
             writer = RunWriter(out_dir, name=name, rrd=True, overwrite=overwrite, live=live)
@@ -103,6 +112,8 @@ def run_experiment(
         bar = _progress(config, progress)
         try:
             for record in rollout(config, plan=plan, predictor=predictor, should_stop=stop):
+                if isinstance(record, RunStart):
+                    record = dataclasses.replace(record, provenance=dict(provenance))
                 t0 = time.perf_counter()
                 writer.write(record)
                 logging_s += time.perf_counter() - t0

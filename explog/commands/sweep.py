@@ -1,4 +1,4 @@
-"""``explog sweep``: many runs, resumable, then Table II of what is there."""
+"""``explog sweep``: many runs over any configuration field, resumable, then Table II."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from explog.app import app, handles_input_errors
-from explog.commands.run import build_config
-from explog.sweep import SweepJob, run_sweep
+from explog.sweep import SweepJob
 from explorer.errors import InputError
 
 
@@ -31,47 +30,129 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def sweep_jobs(
-    envs: list[Path], methods: list[str], seeds: list[int], out: Path, *, score_all: bool
-) -> list[SweepJob]:
-    jobs = []
-    for env in envs:
-        for method in methods:
-            for seed in seeds:
-                config = build_config(env, method, seed, score_all=score_all)
-                jobs.append(SweepJob(config, out / env.stem / method / f"seed{seed}"))
-    return jobs
+def print_tables(jobs: list[SweepJob]) -> None:
+    """Table II of the sweep's logs, one block per grid setting (pooling settings would mix
+    setups, which the table refuses)."""
+    from explog.commands.analyze import print_table
+
+    groups: dict[tuple[tuple[str, str], ...], list[Path]] = {}
+    for job in jobs:
+        log = job.out_dir / "run.mcap"
+        if log.is_file():
+            groups.setdefault(job.settings, []).append(log)
+    for k, (settings, logs) in enumerate(groups.items()):
+        if k:
+            print()
+        if settings:
+            print("settings: " + ", ".join(f"{name}={value}" for name, value in settings))
+        print_table(logs)
 
 
-def print_table(out: Path) -> None:
-    from explog.commands.analyze import print_table as table
-
-    table(out)
+def _report_line(job: SweepJob, result: dict[str, Any], progress: str) -> str:
+    if "error" in result:
+        return f"{progress} {job.label}: FAILED {result['error']}"
+    return (
+        f"{progress} {job.label}: {result['status']} {result['exploration_time_s']:.1f} s "
+        f"coverage {result['coverage']:.4f}"
+    )
 
 
 @app.command("sweep")
 @handles_input_errors
 def sweep_command(
-    envs: Annotated[list[Path], typer.Argument(help="Floor plans (JSON).")],
-    out: Annotated[Path, typer.Option(help="Root folder: OUT/ENV/METHOD/seedN/run.mcap.")],
+    plans: Annotated[
+        list[Path] | None, typer.Argument(help="Floor plans (JSON); same as --env.")
+    ] = None,
+    env: Annotated[
+        list[Path] | None, typer.Option("--env", help="Floor plan (JSON); repeat for several.")
+    ] = None,
+    out: Annotated[
+        Path, typer.Option(help="Root folder: OUT/ENV/METHOD[/SETTINGS]/seedN/run.mcap.")
+    ] = Path("runs/sweep"),
     methods: Annotated[str, typer.Option(help="Comma-separated methods.")] = "I_n,I_v,I_m",
-    seeds: Annotated[str, typer.Option(help="Seeds, e.g. 0-9 or 0,3,5.")] = "0-2",
-    workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
+    seeds: Annotated[str, typer.Option(help="Seeds (trials), e.g. 0-9 or 0,3,5.")] = "0-2",
+    grid: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="FIELD=V1,V2,...: sweep any RunConfig field by dotted name, e.g. "
+            "planner.distance_weight_per_m=0.05,0.1; repeat for a full product."
+        ),
+    ] = None,
+    config: Annotated[
+        Path | None, typer.Option(help="TOML file of RunConfig fields: the base of every run.")
+    ] = None,
+    executor: Annotated[
+        str, typer.Option(help="local (process pool), ray (Ray tasks) or inline (serial).")
+    ] = "local",
+    workers: Annotated[int, typer.Option(help="Worker processes (local Ray: its CPUs).")] = 2,
+    address: Annotated[
+        str | None, typer.Option(help="Ray cluster to join (ray://HOST:PORT or auto).")
+    ] = None,
+    reuse_stale: Annotated[
+        bool,
+        typer.Option(help="Keep finished runs whose source or weights hash changed (flagged)."),
+    ] = False,
     score_all: Annotated[bool, typer.Option(help="Score with every metric.")] = False,
+    rrd: Annotated[bool, typer.Option(help="Also write a Rerun recording per run.")] = False,
 ) -> None:
-    """Run every (env, method, seed), skipping finished runs, then print the table."""
-    if workers < 1:
-        raise InputError(f"--workers must be >= 1, got {workers}")
-    jobs = sweep_jobs(envs, methods.split(","), parse_seeds(seeds), out, score_all=score_all)
+    """Run every (env, method, grid setting, seed) not already done, then print the table.
 
-    def report(job: SweepJob, marker: dict[str, Any]) -> None:
-        c = job.config
-        print(
-            f"{Path(c.env_path).stem} {c.method} seed {c.seed}: {marker['status']} "
-            f"{marker['exploration_time_s']:.1f} s coverage {marker['coverage']:.4f}",
-            file=sys.stderr,
-        )
+    A run is done when its log's configuration, package-source and weights hashes all match;
+    otherwise it is redone (or kept and flagged with --reuse-stale).
+    """
+    from explog.executors import EXECUTORS
+    from explog.runargs import load_toml_config
+    from explog.sweep import parse_grid, run_sweep, sweep_jobs, unpaired_note
+    from explorer.config import RunConfig
 
-    ran = run_sweep(jobs, workers=workers, on_done=report)
-    print(f"{len(ran)} runs done now, {len(jobs) - len(ran)} already done", file=sys.stderr)
-    print_table(out)
+    if executor not in EXECUTORS:
+        raise InputError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
+    envs = [*(plans or []), *(env or [])]
+    grid_spec = parse_grid(grid or [])
+    base = None
+    if config is not None:
+        base = load_toml_config(config, base=RunConfig(env_path=""))
+    jobs = sweep_jobs(
+        envs,
+        [m.strip() for m in methods.split(",")],
+        parse_seeds(seeds),
+        out,
+        grid=grid_spec,
+        base=base,
+        score_all=score_all,
+        rrd=rrd,
+    )
+    note = unpaired_note(grid_spec)
+    if note:
+        print(f"note: trial k is not paired across {note}", file=sys.stderr)
+
+    def report(job: SweepJob, result: dict[str, Any], progress: str) -> None:
+        print(_report_line(job, result, progress), file=sys.stderr)
+
+    def say(text: str) -> None:
+        print(text, file=sys.stderr)
+
+    done = run_sweep(
+        jobs,
+        executor=executor,
+        workers=workers,
+        address=address,
+        reuse_stale=reuse_stale,
+        on_done=report,
+        on_note=say,
+    )
+    for job, why in done.redone_stale:
+        say(f"redone (stale: {why} changed): {job.label}")
+    for job, why in done.kept_stale:
+        say(f"STALE, kept (--reuse-stale; {why} changed): {job.label}")
+    print(
+        f"{len(done.ran)} runs done now, {len(done.already_done)} already done, "
+        f"{len(done.kept_stale)} stale kept, {len(done.failed)} failed",
+        file=sys.stderr,
+    )
+    for job, error in done.failed:
+        say(f"failed: {job.label}: {error}")
+    if len(done.failed) < len(jobs):
+        print_tables(jobs)
+    if done.failed:
+        raise typer.Exit(code=1)

@@ -1,0 +1,118 @@
+"""What a run's result depends on, as hashes: configuration, package sources, weights.
+
+A sweep treats a run as done only when all three match the finished log's record (see
+:mod:`explog.sweep`), so that a change to the planner, or new weights, redoes the runs it
+affects, while a commit that touches only docs or tests does not:
+
+- ``config_sha256``: sha256 over the canonical JSON of the resolved RunConfig;
+- ``source_sha256``: sha256 over the ``.py`` files of the installed ``explorer``, ``recorder``,
+  ``analysis`` and ``explog`` packages (relative path and bytes of each, in path order);
+  docs, tests, data and other files do not count;
+- ``weights_sha256``: sha256 of the weights file, for runs that use the network ("" otherwise).
+
+``git_commit`` is recorded beside them for people; it does not key anything (a docs commit
+changes it).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import json
+from pathlib import Path
+
+from explorer.config import RunConfig
+from explorer.paths import resolve_data_path
+
+SOURCE_PACKAGES = ("explorer", "recorder", "analysis", "explog")
+KEYS = ("config_sha256", "source_sha256", "weights_sha256")
+"""The fields that decide whether a finished run is still valid."""
+
+
+def package_dirs() -> tuple[Path, ...]:
+    """The folders the four packages are imported from (the installed or shadowing copy)."""
+    out = []
+    for name in SOURCE_PACKAGES:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            raise RuntimeError(f"package {name} is not importable")
+        out.append(Path(next(iter(spec.submodule_search_locations))).resolve())
+    return tuple(out)
+
+
+def config_sha256(config: RunConfig) -> str:
+    text = json.dumps(config.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def source_sha256(roots: tuple[Path, ...] | None = None) -> str:
+    """sha256 over the ``.py`` files under ``roots`` (default: :func:`package_dirs`).
+
+    Each file contributes ``PACKAGE/relative/path`` and its bytes, in sorted order, so a
+    renamed, added or removed module changes the hash as well as an edited one. The installed
+    packages' hash is computed once per process (a worker pays a few milliseconds once): code
+    does not change under a running process.
+    """
+    return _installed_source_sha256() if roots is None else _source_sha256(roots)
+
+
+@functools.cache
+def _installed_source_sha256() -> str:
+    return _source_sha256(package_dirs())
+
+
+def _source_sha256(roots: tuple[Path, ...]) -> str:
+    h = hashlib.sha256()
+    for root in roots:
+        files = sorted(
+            p for p in root.rglob("*.py") if "__pycache__" not in p.relative_to(root).parts
+        )
+        for path in files:
+            h.update(f"{root.name}/{path.relative_to(root).as_posix()}\0".encode())
+            h.update(path.read_bytes())
+            h.update(b"\0")
+    return h.hexdigest()
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+@functools.cache
+def _weights_sha256(path: Path, size: int, mtime_ns: int) -> str:
+    return file_sha256(path)
+
+
+def weights_sha256(config: RunConfig) -> str:
+    """sha256 of the run's weights file, or "" when the run does not use the network."""
+    if not config.uses_prediction:
+        return ""
+    path = resolve_data_path(config.prediction.weights_path).resolve()
+    try:
+        st = path.stat()
+    except OSError:
+        return "missing"  # the run itself reports the missing file
+    return _weights_sha256(path, st.st_size, st.st_mtime_ns)
+
+
+def run_provenance(config: RunConfig, *, source_roots: tuple[Path, ...] | None = None) -> dict:
+    """The hashes of :data:`KEYS` plus the git commit, for a log and a done-marker."""
+    from recorder.provenance import git_commit
+
+    return {
+        "config_sha256": config_sha256(config),
+        "source_sha256": source_sha256(source_roots),
+        "weights_sha256": weights_sha256(config),
+        "git_commit": git_commit(),
+    }
+
+
+def stale_reason(recorded: dict, expected: dict) -> str:
+    """ "" if every key of :data:`KEYS` matches, else which ones changed (``source, weights``)."""
+    changed = [k.removesuffix("_sha256") for k in KEYS if recorded.get(k) != expected.get(k)]
+    return ", ".join(changed)
