@@ -280,3 +280,36 @@ def test_tiny_sweep_on_a_local_ray_instance(two_rooms_path: Path, tmp_path: Path
 
     a, b = _digests(jobs[0].out_dir / "run.mcap"), _digests(inline[0].out_dir / "run.mcap")
     assert a["/robot/pose"] == b["/robot/pose"]  # same run on Ray as in this process
+
+
+def test_two_field_grid_sweep_from_the_cli_prints_a_table_per_setting(
+    two_rooms_path: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "s"
+    args = [
+        sys.executable,
+        "-m",
+        "explog",
+        "sweep",
+        "--env",
+        str(two_rooms_path),
+        "--methods",
+        "I_n",
+        "--seeds",
+        "0",
+        "--grid",
+        "planner.distance_weight_per_m=0.05,0.2",
+        "--grid",
+        "sensor.range_noise_std_m=0,0.02",
+        "--grid",
+        "planner.time_cap_s=5",
+        "--executor",
+        "inline",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("settings: planner.distance_weight_per_m=") == 4
+    assert "[4/4]" in proc.stderr and "provenance of the counted runs" in proc.stdout
+    assert len(list(out.rglob(DONE))) == 4

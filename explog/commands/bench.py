@@ -81,6 +81,12 @@ def _step_section() -> None:
     print(step_breakdown(config).format())
 
 
+def _sweep_section() -> None:
+    from explog.benchmarks.sweep import format_sweep_scaling, sweep_scaling
+
+    print(format_sweep_scaling(sweep_scaling()))
+
+
 SECTIONS: list[BenchSection] = [
     BenchSection(
         "metrics",
@@ -102,6 +108,11 @@ SECTIONS: list[BenchSection] = [
         "step",
         "median wall time of one PI_m decision step on env1: network, metrics, planning, logging",
         _step_section,
+    ),
+    BenchSection(
+        "sweep",
+        "a small sweep's throughput with 1 and 2 workers, process pool and local Ray",
+        _sweep_section,
     ),
 ]
 
