@@ -257,6 +257,7 @@ class RunStart:
         geometry: GridGeometry,
         metrics: tuple[str, ...],
         record_schema_version: str = RECORD_SCHEMA_VERSION,
+        provenance: Mapping[str, str] | None = None,
     ) -> RunStart:
         """The RunStart of a resolved configuration (``RunConfig.to_dict()``).
 
@@ -276,6 +277,7 @@ class RunStart:
             record_schema_version=record_schema_version,
             seed=int(config["seed"]),
             plan_name=PurePath(str(config["env_path"])).stem or "run",
+            provenance=dict(provenance or {}),
         )
 
 
