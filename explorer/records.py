@@ -242,9 +242,10 @@ class RunStart:
     fov_rad: float  # the camera's horizontal field of view
     max_range_m: float  # the camera's range
     display_names: Mapping[str, str]  # metric -> its notation (mathtext), for every metric
+    units: Mapping[str, str]  # metric -> unit of its values ("1" for an unregistered one)
+    seed: int  # the run seed (viewers name recordings by plan, method and seed)
+    plan_name: str  # the plan file's stem, e.g. "env1"
     record_schema_version: str = RECORD_SCHEMA_VERSION
-    seed: int = 0  # the run seed (viewers name recordings by plan, method and seed)
-    plan_name: str = "run"  # the plan file's stem, e.g. "env1"
     provenance: Mapping[str, str] = field(default_factory=dict)
     """Hashes the result depends on (config, package sources, weights) and the git commit;
     filled by the composition root (explog/provenance.py), empty from a bare rollout."""
@@ -274,6 +275,7 @@ class RunStart:
             fov_rad=float(config["sensor"]["fov_rad"]),
             max_range_m=float(config["sensor"]["max_range_m"]),
             display_names={m: registry.display_name(m) for m in metrics},
+            units={m: registry.get(m).unit if m in registry.names() else "1" for m in metrics},
             record_schema_version=record_schema_version,
             seed=int(config["seed"]),
             plan_name=PurePath(str(config["env_path"])).stem or "run",

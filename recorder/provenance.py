@@ -87,7 +87,7 @@ def run_metadata(start: RunStart) -> dict[str, str]:
     return {
         "record_schema_version": start.record_schema_version,
         "config": json.dumps(config),
-        "seed": str(config["seed"]),
+        "seed": str(start.seed),
         "method": start.method,
         "env_path": str(config["env_path"]),
         "plan_json": start.plan_json,

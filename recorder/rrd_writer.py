@@ -291,7 +291,7 @@ class RrdSink:
     def start(self, start: RunStart) -> None:
         self._start = start
         for name in start.metrics:
-            self._metric_units.setdefault(metric_unit(name), []).append(name)
+            self._metric_units.setdefault(start.units[name], []).append(name)
         layout = blueprint(start.geometry, tuple(self._metric_units), start.method)
         rec = self._rec = self._open(start, layout)
         rec.send_blueprint(layout)
@@ -341,7 +341,7 @@ class RrdSink:
         for unit, names in self._metric_units.items():
             series = [f"{n} ({unit})" for n in names]
             rec.log(f"metrics/{_slug(unit)}", rr.SeriesLines(names=series), static=True)
-        unit = metric_unit(start.method)
+        unit = start.units[start.method]
         goal_names = [f"information ({unit})", f"utility ({unit})"]
         rec.log("planner/goal", rr.SeriesLines(names=goal_names), static=True)
         rec.log("planner/path_cost", rr.SeriesLines(names="path cost (m)"), static=True)
