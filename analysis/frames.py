@@ -262,7 +262,7 @@ def _costs_m(st: StepRecord, geometry: GridGeometry, config: RunConfig) -> np.nd
     dist = distance_field(passable, geometry.world_to_cell(st.pose.x_m, st.pose.y_m))
     xy = st.viewpoints.xy_m
     ij = [geometry.world_to_cell(float(x), float(y)) for x, y in xy]
-    return np.array([dist[i, j] for i, j in ij], np.float64) * geometry.resolution_m
+    return np.asarray(geometry.metres(np.array([dist[i, j] for i, j in ij], np.float64)))
 
 
 def metric_choice(frontier: np.ndarray, value: np.ndarray, utility: np.ndarray) -> int:

@@ -59,13 +59,7 @@ def recompute_log(log: LogData) -> list[StepCheck]:
         if vp.count == 0:
             continue
         layers = decision_layers(step.log_odds, step.observed, step.prediction)
-        uv = np.stack(
-            [
-                (vp.xy_m[:, 0] - g.origin_x_m) / g.resolution_m,
-                (vp.xy_m[:, 1] - g.origin_y_m) / g.resolution_m,
-            ],
-            axis=1,
-        )
+        uv = g.world_to_uv_array(vp.xy_m)
         table = evaluate_positions(layers, uv, list(vp.values), model)
         for name, logged in vp.values.items():
             best = table[name].max(axis=1)

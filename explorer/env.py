@@ -65,8 +65,7 @@ class ExplorationEnv:
 
     def _start_pose(self, rng: np.random.Generator) -> Pose2D:
         """A random ground-truth free cell with 0.2 m to spare around the robot body."""
-        res = self.geometry.resolution_m
-        clearance_cells = (self.config.robot.radius_m + 0.2) / res
+        clearance_cells = self.geometry.cells(self.config.robot.radius_m + 0.2)
         ok = ~inflate(self.truth.occupied, clearance_cells)
         cells = np.argwhere(ok)
         if len(cells) == 0:

@@ -242,15 +242,9 @@ class PathWatch:
 
     def __init__(self, env: ExplorationEnv, waypoints_xy_m: np.ndarray) -> None:
         g = env.geometry
-        uv = np.stack(
-            [
-                (waypoints_xy_m[:, 0] - g.origin_x_m) / g.resolution_m,
-                (waypoints_xy_m[:, 1] - g.origin_y_m) / g.resolution_m,
-            ],
-            axis=1,
-        )
+        uv = g.world_to_uv_array(waypoints_xy_m)
         self.cells = polyline_cells(uv, g.shape)
-        self.radius_cells = env.config.robot.radius_m / g.resolution_m
+        self.radius_cells = g.cells(env.config.robot.radius_m)
         # Only obstacles within the radius of a path cell matter: inflate just the path's
         # bounding box, padded by the radius, instead of the whole map at every tick.
         pad = int(math.ceil(self.radius_cells)) + 1

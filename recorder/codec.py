@@ -146,8 +146,9 @@ def _grid_frame(
     grid.frame_id = FRAME_ID
     grid.column_count = width
     set_timestamp(grid.timestamp, ns)
-    grid.pose.position.x = float(geometry.origin_x_m) + first_ij[1] * res
-    grid.pose.position.y = float(geometry.origin_y_m) + first_ij[0] * res
+    x0, y0 = geometry.uv_to_world(first_ij[1], first_ij[0])  # the cell's corner
+    grid.pose.position.x = float(x0)
+    grid.pose.position.y = float(y0)
     grid.pose.position.z = 0.0
     grid.pose.orientation.w = 1.0
     grid.cell_size.x = grid.cell_size.y = res

@@ -137,8 +137,7 @@ def frontiers_message(step: StepRecord, geometry: GridGeometry, ns: int) -> Scen
     res = float(geometry.resolution_m)
     fs = step.frontiers
     cells = np.asarray(fs.cells_ij, dtype=np.float64).reshape(-1, 2)
-    x = geometry.origin_x_m + (cells[:, 1] + 0.5) * res
-    y = geometry.origin_y_m + (cells[:, 0] + 0.5) * res
+    x, y = geometry.cell_centers_m(cells[:, 0], cells[:, 1])
     owner = np.repeat(
         np.arange(fs.count), np.diff(np.asarray(fs.offsets, dtype=np.int64)).astype(np.intp)
     )
@@ -155,8 +154,7 @@ def frontiers_message(step: StepRecord, geometry: GridGeometry, ns: int) -> Scen
     spheres = _SPHERES.encode(
         fs.count,
         **_pose_columns(
-            geometry.origin_x_m + (cent[:, 1] + 0.5) * res,
-            geometry.origin_y_m + (cent[:, 0] + 0.5) * res,
+            *geometry.cell_centers_m(cent[:, 0], cent[:, 1]),
             0.05,
             np.zeros(fs.count),
         ),

@@ -155,8 +155,7 @@ def blueprint(
     """The layout the viewer opens on: top-down Map / Prediction / Variance tabs on the left;
     coverage, the metric values at the goal (one plot per unit), the goal's information and
     path cost, frontier counts and the decision log on the right."""
-    width_m = geometry.width * geometry.resolution_m
-    height_m = geometry.height * geometry.resolution_m
+    width_m, height_m = geometry.extent_m
     cx, cy = geometry.origin_x_m + width_m / 2, geometry.origin_y_m + height_m / 2
     eye = rrb.EyeControls3D(
         kind=rrb.Eye3DKind.Orbital,
@@ -437,8 +436,7 @@ class RrdSink:
         res = geometry.resolution_m
         xyz = np.column_stack(
             [
-                geometry.origin_x_m + (ij[:, 1] + 0.5) * res,
-                geometry.origin_y_m + (ij[:, 0] + 0.5) * res,
+                *geometry.cell_centers_m(ij[:, 0], ij[:, 1]),
                 np.concatenate([np.full(len(cells), 0.01), np.full(len(cent), 0.05)]),
             ]
         )

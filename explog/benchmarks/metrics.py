@@ -109,13 +109,7 @@ def _bench_state(env_path: str = BENCH_ENV, method: str = "I_v", seed: int = 0) 
         raise ValueError(f"{env_path} {method} seed {seed} never reaches 10 frontiers")
     assert geometry is not None
     xy = record.viewpoints.xy_m
-    positions_uv = np.stack(
-        [
-            (xy[:, 0] - geometry.origin_x_m) / geometry.resolution_m,
-            (xy[:, 1] - geometry.origin_y_m) / geometry.resolution_m,
-        ],
-        axis=1,
-    )
+    positions_uv = geometry.world_to_uv_array(xy)
     return BenchState(
         log_odds=record.log_odds,
         observed=record.observed,

@@ -14,7 +14,7 @@ import numpy as np
 
 from explorer.config import MappingConfig
 from explorer.mapping.grid import GridGeometry
-from explorer.mapping.raycast import traverse
+from explorer.mapping.raycast import max_cells, traverse
 
 
 @nb.njit(cache=True, nogil=True)
@@ -33,7 +33,7 @@ def _integrate_scan(
     l_max: float,
 ) -> int:
     height, width = log_odds.shape
-    cap = 2 * int(math.ceil(max_range_cells)) + 8
+    cap = max_cells(max_range_cells)
     buf_i = np.empty(cap, np.int64)
     buf_j = np.empty(cap, np.int64)
     lh = np.float32(l_hit)
@@ -90,9 +90,8 @@ class OccupancyMap:
         """
         g = self.geometry
         u0, v0 = g.world_to_cell_uv(x_m, y_m)
-        res = g.resolution_m
         # Nudge the end point a hair beyond the surface so the hit cell is the wall's side.
-        ranges_cells = np.asarray(ranges_m, np.float64) / res + 1e-6
+        ranges_cells = g.cells(np.asarray(ranges_m, np.float64)) + 1e-6
         c = self.config
         return int(
             _integrate_scan(
@@ -103,7 +102,7 @@ class OccupancyMap:
                 np.asarray(angles_rad, np.float64),
                 ranges_cells,
                 np.asarray(hits, np.bool_),
-                max_range_m / res,
+                g.cells(max_range_m),
                 c.l_hit,
                 c.l_miss,
                 c.l_min,
@@ -138,14 +137,12 @@ def disk_cells(
     geometry: GridGeometry, x_m: float, y_m: float, radius_m: float
 ) -> tuple[tuple[np.ndarray, np.ndarray], int]:
     """Index arrays of the in-grid cells whose centres lie within radius_m of (x, y)."""
-    res = geometry.resolution_m
-    r_cells = int(math.ceil(radius_m / res)) + 1
+    r_cells = int(math.ceil(geometry.cells(radius_m))) + 1
     ci, cj = geometry.world_to_cell(x_m, y_m)
     di, dj = np.mgrid[-r_cells : r_cells + 1, -r_cells : r_cells + 1]
     ii = ci + di.ravel()
     jj = cj + dj.ravel()
-    cx = geometry.origin_x_m + (jj + 0.5) * res
-    cy = geometry.origin_y_m + (ii + 0.5) * res
+    cx, cy = geometry.cell_centers_m(ii, jj)
     keep = (cx - x_m) ** 2 + (cy - y_m) ** 2 <= radius_m**2
-    keep &= (ii >= 0) & (jj >= 0) & (ii < geometry.height) & (jj < geometry.width)
+    keep &= geometry.inside(ii, jj)
     return (ii[keep], jj[keep]), int(keep.sum())

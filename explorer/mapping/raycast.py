@@ -12,6 +12,8 @@ import math
 import numba as nb
 import numpy as np
 
+from explorer.mapping.grid import ray_buffer_len
+
 
 @nb.njit(cache=True, nogil=True)
 def traverse(
@@ -80,9 +82,8 @@ def traverse(
     return n
 
 
-def max_cells(max_t: float) -> int:
-    """A buffer length that always holds one traversal of length max_t."""
-    return int(2 * math.ceil(max_t) + 4)
+max_cells = nb.njit(cache=True)(ray_buffer_len)
+""":func:`explorer.mapping.grid.ray_buffer_len`, callable from compiled kernels."""
 
 
 def traverse_py(

@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numba as nb
 import numpy as np
 
-from explorer.mapping.raycast import traverse
+from explorer.mapping.raycast import max_cells, traverse
 
 P_CLAMP = 1e-6
 """Probabilities entering FSMI are clamped to [P_CLAMP, 1 - P_CLAMP]."""
@@ -121,7 +121,7 @@ def evaluate_rays(
     """
     n_rays = dir_u.shape[0]
     n_yaws, n_beams = windows.shape
-    cap = 2 * int(math.ceil(max_t)) + 4
+    cap = max_cells(max_t)
     cell_i = np.empty(cap, np.int64)
     cell_j = np.empty(cap, np.int64)
     p_cur = np.empty(cap + 2)

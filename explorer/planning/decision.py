@@ -56,7 +56,7 @@ def passable_map(
     The robot's own footprint stays passable (unless occupied), so that a robot standing
     closer to an obstacle than the inflation radius can still leave.
     """
-    radius_cells = robot_radius_m / geometry.resolution_m
+    radius_cells = geometry.cells(robot_radius_m)
     passable = ~inflate(occupied | unknown, radius_cells)
     ci, cj = geometry.world_to_cell(pose.x_m, pose.y_m)
     r = int(math.ceil(radius_cells))
@@ -78,13 +78,12 @@ def decide(
 ) -> Decision:
     """Sample viewpoints, score them with ``metrics``, pick the goal by ``config.method``."""
     t0 = time.perf_counter()
-    res = geometry.resolution_m
     pc = config.planner
     passable = passable_map(layers.occupied, layers.unknown, geometry, pose, config.robot.radius_m)
     robot_cell = geometry.world_to_cell(pose.x_m, pose.y_m)
     dist_cells = distance_field(passable, robot_cell)
     free = ~layers.unknown & ~layers.occupied
-    max_range_cells = config.sensor.max_range_m / res
+    max_range_cells = geometry.cells(config.sensor.max_range_m)
     planning_field_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -111,10 +110,7 @@ def decide(
     viewpoints_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    uv = np.stack(
-        [(xy_m[:, 0] - geometry.origin_x_m) / res, (xy_m[:, 1] - geometry.origin_y_m) / res],
-        axis=1,
-    )
+    uv = geometry.world_to_uv_array(xy_m)
     scores = (
         evaluate_positions(
             layers,
@@ -150,10 +146,7 @@ def decide(
         goal_cell = geometry.world_to_cell(goal.pose.x_m, goal.pose.y_m)
         path_cells, _ = astar(passable, robot_cell, goal_cell)
         pts = shortcut_path(passable, path_cells)  # (K, 2) (v, u) cell coordinates
-        inner = np.stack(
-            [geometry.origin_x_m + pts[1:-1, 1] * res, geometry.origin_y_m + pts[1:-1, 0] * res],
-            axis=1,
-        )
+        inner = np.stack(geometry.uv_to_world(pts[1:-1, 1], pts[1:-1, 0]), axis=1)
         waypoints = np.vstack([[pose.x_m, pose.y_m], inner, [goal.pose.x_m, goal.pose.y_m]])
     timings = DecisionTimings(
         planning_field_s=planning_field_s,
@@ -196,16 +189,13 @@ def _sample_positions(
     angle = rng.uniform(0.0, 2.0 * math.pi, n)
     px = cx_m + radius * np.cos(angle)
     py = cy_m + radius * np.sin(angle)
-    res = geometry.resolution_m
-    jj = np.floor((px - geometry.origin_x_m) / res).astype(np.int64)
-    ii = np.floor((py - geometry.origin_y_m) / res).astype(np.int64)
-    inside = (ii >= 0) & (jj >= 0) & (ii < geometry.height) & (jj < geometry.width)
+    ii, jj = geometry.world_to_cells(px, py)
+    inside = geometry.inside(ii, jj)
     ok = np.zeros(n, bool)
     ok[inside] = allowed[ii[inside], jj[inside]] & np.isfinite(dist_cells[ii[inside], jj[inside]])
     out = []
     for k in np.flatnonzero(ok):
-        u = (px[k] - geometry.origin_x_m) / res
-        v = (py[k] - geometry.origin_y_m) / res
+        u, v = geometry.world_to_uv(px[k], py[k])
         if sees_any(occupied, u, v, targets_ij, max_range_cells):
             out.append((float(px[k]), float(py[k])))
     return out
@@ -214,8 +204,7 @@ def _sample_positions(
 def _yaw_towards(
     xy_m: np.ndarray, centroids_ij: np.ndarray, geometry: GridGeometry, n_yaws: int
 ) -> np.ndarray:
-    cx = geometry.origin_x_m + (centroids_ij[:, 1] + 0.5) * geometry.resolution_m
-    cy = geometry.origin_y_m + (centroids_ij[:, 0] + 0.5) * geometry.resolution_m
+    cx, cy = geometry.cell_centers_m(centroids_ij[:, 0], centroids_ij[:, 1])
     heading = np.arctan2(cy - xy_m[:, 1], cx - xy_m[:, 0])
     return (np.round(heading / (2 * math.pi / n_yaws)) % n_yaws).astype(np.int8)
 
@@ -232,7 +221,6 @@ def _choose_goal(
         return None
     method = config.method
     value = viewpoints.values[method]
-    res = geometry.resolution_m
     best: Goal | None = None
     for f in range(n_frontiers):
         idx = np.flatnonzero(viewpoints.frontier_index == f)
@@ -241,7 +229,7 @@ def _choose_goal(
         k = int(idx[np.argmax(value[idx])])
         x, y = viewpoints.xy_m[k]
         i, j = geometry.world_to_cell(x, y)
-        cost_m = float(dist_cells[i, j]) * res
+        cost_m = float(geometry.metres(float(dist_cells[i, j])))
         info = float(value[k])
         utility = info * math.exp(-config.planner.distance_weight_per_m * cost_m)
         if best is None or utility > best.utility:

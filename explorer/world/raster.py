@@ -67,8 +67,7 @@ def fill_polygon(plan: FloorPlan, geometry: GridGeometry) -> np.ndarray:
     This alone is the "naive" raster that erases thin walls; :func:`rasterize` adds the edges.
     """
     seg = plan.segments()
-    res = geometry.resolution_m
-    y_c = geometry.origin_y_m + (np.arange(geometry.height) + 0.5) * res  # (H,)
+    _, y_c = geometry.cell_centers_m(np.arange(geometry.height), 0)  # (H,)
     y1, y2 = seg[:, 1:2], seg[:, 3:4]  # (N, 1)
     # Half-open crossing rule: an edge counts for a row if the row's y lies in [min, max).
     crosses = (y1 <= y_c[None, :]) != (y2 <= y_c[None, :])  # (N, H)
@@ -78,7 +77,7 @@ def fill_polygon(plan: FloorPlan, geometry: GridGeometry) -> np.ndarray:
     x_int = s[:, 0] + t * (s[:, 2] - s[:, 0])
     # First column whose centre lies right of the crossing; toggling there and taking the
     # running parity marks the centres between consecutive crossings.
-    col = np.floor((x_int - geometry.origin_x_m) / res - 0.5).astype(np.int64) + 1
+    col = np.floor(geometry.world_to_uv(x_int, 0.0)[0] - 0.5).astype(np.int64) + 1
     col = np.clip(col, 0, geometry.width)
     toggles = np.zeros((geometry.height, geometry.width + 1), dtype=np.int64)
     np.add.at(toggles, (row, col), 1)
@@ -131,10 +130,8 @@ def _mark_segments_kernel(seg_uv: np.ndarray, out: np.ndarray) -> None:
 def mark_segments(segments_m: np.ndarray, geometry: GridGeometry) -> np.ndarray:
     """(H, W) bool: cells that any segment (``(N, 4)`` x1, y1, x2, y2 in metres) touches."""
     seg = np.asarray(segments_m, dtype=np.float64).reshape(-1, 4)
-    res = geometry.resolution_m
     seg_uv = np.empty_like(seg)
-    seg_uv[:, 0::2] = (seg[:, 0::2] - geometry.origin_x_m) / res
-    seg_uv[:, 1::2] = (seg[:, 1::2] - geometry.origin_y_m) / res
+    seg_uv[:, 0::2], seg_uv[:, 1::2] = geometry.world_to_uv(seg[:, 0::2], seg[:, 1::2])
     out = np.zeros(geometry.shape, dtype=np.bool_)
     _mark_segments_kernel(np.ascontiguousarray(seg_uv), out)
     return out
