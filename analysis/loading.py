@@ -59,13 +59,15 @@ def warn(message: str) -> None:
 
 
 def find_logs(source: Source) -> list[Path]:
-    """Every ``*.mcap`` under the folders (recursively) and the files named, sorted, once."""
+    """Every ``*.mcap`` under the folders (recursively; also a killed writer's
+    ``*.mcap.partial``, which then counts as truncated) and the files named, sorted, once."""
     items = [source] if isinstance(source, str | Path) else list(source)
     found: set[Path] = set()
     for item in items:
         path = Path(item)
         if path.is_dir():
-            found.update(p for p in path.rglob("*.mcap") if p.is_file())
+            for pattern in ("*.mcap", "*.mcap.partial"):
+                found.update(p for p in path.rglob(pattern) if p.is_file())
         elif path.is_file():
             found.add(path)
         else:

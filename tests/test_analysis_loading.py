@@ -33,7 +33,9 @@ def test_loaders_find_every_mcap_recursively_with_their_schemas(frames, tmp_path
     nested = tmp_path / "a" / "b"
     nested.mkdir(parents=True)
     shutil.copy(ALL, nested / "x.mcap")
-    assert analysis.find_logs(tmp_path) == [nested / "x.mcap"]
+    shutil.copy(ALL, tmp_path / "killed.mcap.partial")  # a killed writer's file
+    (tmp_path / "notes.txt").write_text("not a log")
+    assert analysis.find_logs(tmp_path) == [nested / "x.mcap", tmp_path / "killed.mcap.partial"]
 
 
 def test_steps_and_coverage_follow_the_log(frames) -> None:
