@@ -24,8 +24,7 @@ from explorer import registry
 from explorer.config import RunConfig
 from explorer.mapping.grid import GridGeometry
 from explorer.metrics.prediction_map import decision_layers
-from explorer.planning.decision import passable_map
-from explorer.planning.paths import distance_field
+from explorer.planning.decision import planning_field
 from explorer.records import StepRecord, StepTimings
 from recorder import LogData
 
@@ -77,13 +76,14 @@ STEP_SCHEMA: dict[str, Any] = {
     "path_cost_m": pl.Float64,  # logged shortest-path length to the goal
     "utility": pl.Float64,  # I * exp(-lambda * cost)
     "path_waypoints": pl.Int64,
-    "previous_goal_end": pl.String,  # start, reached, frontier_observed, stuck, blocked
+    "previous_goal_end": pl.String,  # start, reached, cleared, unseen, given_up, blocked, stuck
     **{name: pl.Float64 for name in TIMING_NAMES},
 }
-"""``load_steps``: one row per decision step. ``previous_goal_end`` is inferred from the log
-(the rollout's reasons, in its order of checks): the robot stood within the goal tolerance of
+"""``load_steps``: one row per decision step. ``previous_goal_end`` is the logged reason
+(``explorer.records.GoalEnd``); logs from before it was logged infer it (the rollout's reasons,
+in its order of checks, named as logged): the robot stood within the goal tolerance of
 the previous goal (reached), every cell of the previous goal frontier was observed
-(frontier_observed), it moved under 5 cm in its last 3 s (stuck), else the path was blocked."""
+(cleared), it moved under 5 cm in its last 3 s (stuck), else the path was blocked."""
 
 VIEWPOINT_SCHEMA: dict[str, Any] = {
     "log": pl.String,
@@ -211,7 +211,7 @@ def _goal_end(log: LogData, prev: StepRecord, cur: StepRecord, config: RunConfig
         return "reached"
     cells = prev.frontiers.cells_of(goal.frontier_index)
     if len(cells) and cur.observed[cells[:, 0], cells[:, 1]].all():
-        return "frontier_observed"
+        return "cleared"
     window = int(round(3.0 / config.sensor.scan_period_s))
     xy = [(s.pose.x_m, s.pose.y_m) for s in log.scans if s.step == prev.step][-(window + 1) :]
     if len(xy) == window + 1 and math.dist(xy[0], xy[-1]) <= 0.05:
@@ -245,7 +245,7 @@ def steps_frame(log: LogData) -> pl.DataFrame:
                 "path_waypoints": len(st.path_xy_m),
                 "previous_goal_end": "start"
                 if k == 0
-                else _goal_end(log, log.steps[k - 1], st, config),
+                else (str(st.previous_goal_end) or _goal_end(log, log.steps[k - 1], st, config)),
                 **{name: getattr(st.timings_s, name) for name in TIMING_NAMES},
             }
         )
@@ -256,10 +256,9 @@ def steps_frame(log: LogData) -> pl.DataFrame:
 def _costs_m(st: StepRecord, geometry: GridGeometry, config: RunConfig) -> np.ndarray:
     """(V,) path length from the robot to each viewpoint, as the planner computed it."""
     layers = decision_layers(st.log_odds, st.observed, st.prediction)
-    passable = passable_map(
-        layers.occupied, layers.unknown, geometry, st.pose, config.robot.radius_m
-    )
-    dist = distance_field(passable, geometry.world_to_cell(st.pose.x_m, st.pose.y_m))
+    dist = planning_field(
+        layers, geometry, st.pose, config, relaxed=st.relaxed_clearance
+    ).dist_cells
     xy = st.viewpoints.xy_m
     ij = [geometry.world_to_cell(float(x), float(y)) for x, y in xy]
     return np.asarray(geometry.metres(np.array([dist[i, j] for i, j in ij], np.float64)))

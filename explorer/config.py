@@ -18,6 +18,8 @@ from explorer import registry
 from explorer.errors import InputError
 from explorer.paths import SHIPPED_WEIGHTS
 
+WALL_MODELS = ("raster", "segment")
+
 
 def _positive(obj: object, *names: str) -> None:
     for name in names:
@@ -47,9 +49,25 @@ class RobotConfig:
     """Turning speed (in place)."""
     physics_substeps: int = 4
     """pymunk steps per motion command (a command lasts at most one scan period)."""
+    collision_slop_m: float = 0.001
+    """pymunk collision slop: how far the body may sink into a wall (pymunk's own default,
+    0.1 length units, would be 10 cm, half an interior wall)."""
+    start_clearance_m: float = 0.2
+    """The start pose keeps at least this much room between the body and every wall."""
 
     def __post_init__(self) -> None:
-        _positive(self, "radius_m", "linear_speed_mps", "angular_speed_radps", "physics_substeps")
+        _positive(
+            self,
+            "radius_m",
+            "linear_speed_mps",
+            "angular_speed_radps",
+            "physics_substeps",
+            "collision_slop_m",
+        )
+        if not (math.isfinite(self.start_clearance_m) and self.start_clearance_m >= 0):
+            raise InputError(
+                f"RobotConfig.start_clearance_m must be >= 0, got {self.start_clearance_m!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -66,9 +84,19 @@ class SensorConfig:
     """Standard deviation of the Gaussian range noise."""
     scan_period_s: float = 0.1
     """Simulated time between scans."""
+    wall_model: str = "raster"
+    """What a beam stops at: ``raster`` (the ground truth's wall cells: a hit always lands in
+    a cell the ground truth marks occupied, noise moves it only within that cell) or
+    ``segment`` (the plan's zero-thickness edges; a noisy hit on a wall near a cell boundary
+    lands on either side of it, which leaves phantom frontiers; docs/method.md section 2)."""
 
     def __post_init__(self) -> None:
         _positive(self, "fov_rad", "max_range_m", "n_beams", "scan_period_s")
+        if self.wall_model not in WALL_MODELS:
+            raise InputError(
+                f"SensorConfig.wall_model must be one of {', '.join(WALL_MODELS)}, "
+                f"got {self.wall_model!r}"
+            )
         if self.range_noise_std_m < 0:
             raise InputError(
                 f"SensorConfig.range_noise_std_m must be >= 0, got {self.range_noise_std_m!r}"
@@ -93,9 +121,21 @@ class MappingConfig:
     """Upper clamp of the cell probability."""
     margin_m: float = 0.5
     """Grid border around the floor plan's bounding box."""
+    grid_offset_m: float = 0.0
+    """Shift of the map origin in x and y, in [0, resolution_m): the same world on a grid
+    displaced by a fraction of a cell (the start pose does not depend on it, so runs at
+    different offsets are paired)."""
 
     def __post_init__(self) -> None:
         _positive(self, "resolution_m", "margin_m")
+        if not (
+            isinstance(self.grid_offset_m, int | float)
+            and 0.0 <= self.grid_offset_m < self.resolution_m
+        ):
+            raise InputError(
+                "MappingConfig.grid_offset_m must lie in [0, resolution_m), "
+                f"got {self.grid_offset_m!r}"
+            )
         _probability(self, "p_hit", "p_miss", "p_min", "p_max")
         if not (self.p_min < self.p_miss < 0.5 < self.p_hit < self.p_max):
             raise InputError(
@@ -157,10 +197,47 @@ class PlannerConfig:
     """The goal position is reached within this distance."""
     max_goal_attempts: int = 4
     """Times a frontier may be chosen and reached without being cleared before it is given up."""
+    sight_targets: int = 16
+    """Frontier cells (spread evenly along it) a candidate must see one of to be kept."""
+    stuck_window_s: float = 3.0
+    """A robot with path left that moves less than stuck_distance_m over this long is stuck."""
+    stuck_distance_m: float = 0.05
+    """See stuck_window_s."""
+    blocked_margin_cells: float = 1.0
+    """A newly seen obstacle on the path blocks it only beyond robot radius + this margin from
+    the robot (nearer ones are its own surroundings; they would make it replan forever)."""
+    wide_search: bool = True
+    """A frontier none of whose regular candidates survives gets one wider, denser search
+    (wide_* below) before it is dropped."""
+    wide_viewpoints_per_frontier: int = 96
+    """Candidates per batch of the wide search."""
+    wide_max_batches: int = 4
+    """Batches of the wide search (it stops at the first batch that keeps a candidate)."""
+    wide_max_radius_m: float = 4.0
+    """Outer radius of the wide search's annulus (its inner radius is 0)."""
+    wide_sight_targets: int = 64
+    """Sight targets of the wide search."""
+    relaxed_clearance: bool = True
+    """When frontiers remain but none has a reachable viewpoint on the normally inflated map,
+    plan once more with the clearance reduced by relaxed_clearance_m before ending the run."""
+    relaxed_clearance_m: float = 0.05
+    """How much less than the robot radius the relaxed plan keeps from occupied and unknown
+    cell centres (0.05 m: the robot may pass a cell whose 8-neighbours are all clear)."""
+    relaxed_cost_factor: float = 10.0
+    """Path cost per cell, relative to a normal cell, of a cell passable only under the
+    relaxed clearance: the relaxed path hugs obstacles only where it has to."""
 
     def __post_init__(self) -> None:
         _positive(
             self,
+            "sight_targets",
+            "stuck_window_s",
+            "stuck_distance_m",
+            "wide_viewpoints_per_frontier",
+            "wide_max_batches",
+            "wide_max_radius_m",
+            "wide_sight_targets",
+            "relaxed_clearance_m",
             "min_frontier_cells",
             "viewpoints_per_frontier",
             "viewpoint_max_batches",
@@ -181,6 +258,15 @@ class PlannerConfig:
             raise InputError(
                 "PlannerConfig.distance_weight_per_m must be >= 0, "
                 f"got {self.distance_weight_per_m!r}"
+            )
+        if self.blocked_margin_cells < 0:
+            raise InputError(
+                "PlannerConfig.blocked_margin_cells must be >= 0, "
+                f"got {self.blocked_margin_cells!r}"
+            )
+        if not self.relaxed_cost_factor >= 1.0:
+            raise InputError(
+                f"PlannerConfig.relaxed_cost_factor must be >= 1, got {self.relaxed_cost_factor!r}"
             )
         if self.fsmi_half_window < 0:
             raise InputError(

@@ -3,7 +3,7 @@
 World (pymunk), occupancy map, ground truth, simulated clock, travelled distance and the
 random streams. Random streams derive from the run seed through ``np.random.SeedSequence``,
 one child per component, in this fixed order: start pose, sensor noise, viewpoint sampling,
-dropout masks.
+dropout masks, the wide viewpoint search (last, so the others do not depend on it).
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ import numpy as np
 from explorer.config import RunConfig
 from explorer.errors import InputError
 from explorer.mapping.occupancy import OccupancyMap
-from explorer.planning.paths import inflate
 from explorer.records import Pose2D
 from explorer.world.floorplan import Plan
+from explorer.world.gridmap import GridPlan
 from explorer.world.physics import Scan, World, wrap_angle
 from explorer.world.raster import GroundTruth, rasterize
 
-STREAMS = ("start_pose", "sensor_noise", "viewpoints", "dropout")
+STREAMS = ("start_pose", "sensor_noise", "viewpoints", "dropout", "wide_search")
 
 
 def seed_streams(seed: int) -> dict[str, np.random.SeedSequence]:
@@ -37,13 +37,17 @@ class ExplorationEnv:
         self.config = config
         self.plan = plan
         self.truth: GroundTruth = rasterize(
-            plan, resolution_m=config.mapping.resolution_m, margin_m=config.mapping.margin_m
+            plan,
+            resolution_m=config.mapping.resolution_m,
+            margin_m=config.mapping.margin_m,
+            offset_m=config.mapping.grid_offset_m,
         )
         self.geometry = self.truth.geometry
         self._truth_free = self.truth.free
         self._n_truth_free = int(self._truth_free.sum())
         streams = seed_streams(config.seed)
         self.viewpoint_rng = np.random.default_rng(streams["viewpoints"])
+        self.wide_rng = np.random.default_rng(streams["wide_search"])
         self.dropout_seed = int(streams["dropout"].generate_state(1)[0])
         start = self._start_pose(np.random.default_rng(streams["start_pose"]))
         self.world = World(
@@ -52,6 +56,7 @@ class ExplorationEnv:
             sensor=config.sensor,
             start=start,
             noise_rng=np.random.default_rng(streams["sensor_noise"]),
+            raster_walls=(self.truth.occupied, self.geometry),
         )
         self.map = OccupancyMap(self.geometry, config.mapping)
         self.map.mark_free_disk(start.x_m, start.y_m, config.robot.radius_m)
@@ -64,18 +69,17 @@ class ExplorationEnv:
         self.attempts = np.zeros(self.geometry.shape, np.int16)
 
     def _start_pose(self, rng: np.random.Generator) -> Pose2D:
-        """A random ground-truth free cell with 0.2 m to spare around the robot body."""
-        clearance_cells = self.geometry.cells(self.config.robot.radius_m + 0.2)
-        ok = ~inflate(self.truth.occupied, clearance_cells)
-        cells = np.argwhere(ok)
-        if len(cells) == 0:
+        """A uniform random point of the plan with robot.start_clearance_m to spare around
+        the body, in continuous world coordinates: it does not depend on the grid, so runs
+        that differ only in mapping.grid_offset_m start at the same pose."""
+        start_pose = start_pose_for(self.plan, self.config, rng)
+        if start_pose is None:
             raise InputError(
-                f"floor plan {self.plan.plan_id!r} has no free cell with room for the robot "
-                f"(radius {self.config.robot.radius_m} m)"
+                f"floor plan {self.plan.plan_id!r} has no point with room for the robot "
+                f"(radius {self.config.robot.radius_m} m, start clearance "
+                f"{self.config.robot.start_clearance_m} m)"
             )
-        i, j = cells[int(rng.integers(len(cells)))]
-        x, y = self.geometry.cell_center_m(int(i), int(j))
-        return Pose2D(x, y, float(rng.uniform(-math.pi, math.pi)))
+        return start_pose
 
     @property
     def pose(self) -> Pose2D:
@@ -112,6 +116,54 @@ class ExplorationEnv:
         self.sim_time_s = (self.ticks + 1) * dt
         self.ticks += 1
         self.scan()
+
+
+def start_pose_for(
+    plan: Plan, config: RunConfig, rng: np.random.Generator, *, batches: int = 200
+) -> Pose2D | None:
+    """Rejection sampling: batches of 256 uniform points in the plan's bbox; the first one
+    inside the free space (the polygon, or a free source cell of a grid plan) and farther than
+    radius + start clearance from every wall segment wins."""
+    need = config.robot.radius_m + config.robot.start_clearance_m
+    seg = plan.segments()
+    (x0, y0), (x1, y1) = plan.bbox_min, plan.bbox_max
+    for _ in range(batches):
+        px = rng.uniform(x0, x1, 256)
+        py = rng.uniform(y0, y1, 256)
+        inside = _free_in_grid(plan, px, py) if isinstance(plan, GridPlan) else _inside(seg, px, py)
+        ok = inside & (_edge_distance(seg, px, py) >= need)
+        if ok.any():
+            k = int(np.flatnonzero(ok)[0])
+            return Pose2D(float(px[k]), float(py[k]), float(rng.uniform(-math.pi, math.pi)))
+    return None
+
+
+def _free_in_grid(plan: GridPlan, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """(n,) bool: the point's source cell is free."""
+    h, w = plan.occupied.shape
+    j = np.floor((px - plan.origin_m[0]) / plan.resolution_m).astype(np.int64)
+    i = np.floor((py - plan.origin_m[1]) / plan.resolution_m).astype(np.int64)
+    ok = (i >= 0) & (j >= 0) & (i < h) & (j < w)
+    out = np.zeros(len(px), bool)
+    out[ok] = ~np.asarray(plan.occupied, bool)[i[ok], j[ok]]
+    return out
+
+
+def _inside(seg: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """(n,) bool even-odd point-in-polygon test against the (N, 4) edges."""
+    ax, ay, bx, by = (seg[:, k : k + 1] for k in range(4))  # (N, 1)
+    crosses = (ay <= py) != (by <= py)  # (N, n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = ax + (py - ay) * (bx - ax) / (by - ay)
+    return np.asarray((crosses & (px < x_at)).sum(axis=0) % 2 == 1)
+
+
+def _edge_distance(seg: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """(n,) distance from each point to the nearest edge."""
+    ax, ay, bx, by = (seg[:, k : k + 1] for k in range(4))
+    dx, dy = bx - ax, by - ay
+    t = np.clip(((px - ax) * dx + (py - ay) * dy) / np.maximum(dx * dx + dy * dy, 1e-18), 0, 1)
+    return np.asarray(np.hypot(ax + t * dx - px, ay + t * dy - py).min(axis=0))
 
 
 class PathFollower:

@@ -192,6 +192,25 @@ class StepTimings:
         return StepTimings(**{name: float(v) for name, v in items.items()})
 
 
+class GoalEnd(StrEnum):
+    """Why the robot stopped pursuing the previous step's goal (logged with the next step)."""
+
+    NONE = ""
+    """The first step: there was no previous goal."""
+    REACHED = "reached"
+    """Arrived at the viewpoint and saw part of the frontier."""
+    CLEARED = "cleared"
+    """Every cell of the goal frontier was observed on the way."""
+    UNSEEN = "unseen"
+    """Arrived, but no cell of the frontier was observed (an unsuccessful attempt)."""
+    GIVEN_UP = "given_up"
+    """Arrived unseen for the planner.max_goal_attempts-th time: its cells stop counting."""
+    BLOCKED = "blocked"
+    """An obstacle seen after planning blocked the path."""
+    STUCK = "stuck"
+    """The robot did not move for planner.stuck_window_s with path left."""
+
+
 @dataclass(frozen=True)
 class StepRecord:
     """One decision step: the state the planner saw and what it chose."""
@@ -211,6 +230,8 @@ class StepRecord:
     scan_ranges_m: np.ndarray | None = None
     """(B,) float64 ranges of the latest scan's beams (beam k at yaw - fov/2 + (k + 0.5) fov/B),
     NaN where nothing was hit within the maximum range; None if not recorded. For viewers."""
+    previous_goal_end: GoalEnd = GoalEnd.NONE  # why the previous step's goal ended
+    relaxed_clearance: bool = False  # the goal was planned with the relaxed clearance
 
 
 @dataclass(frozen=True)
@@ -297,6 +318,35 @@ class RunStatus(StrEnum):
 
 
 @dataclass(frozen=True)
+class EndGame:
+    """How the run spent its last few percent (simulated time; None = never reached)."""
+
+    time_to_90_s: float | None = None
+    time_to_95_s: float | None = None
+    time_to_99_s: float | None = None
+    time_after_95_s: float | None = None  # exploration time minus time_to_95_s
+    time_after_99_s: float | None = None
+    distance_after_95_m: float | None = None  # path driven after coverage first reached 95%
+    distance_after_99_m: float | None = None
+    decisions_after_99: int = 0  # goals chosen once coverage had reached 99%
+
+
+class Termination(StrEnum):
+    """Why the run ended (RunSummary.termination); the status follows from it."""
+
+    COMPLETE = "complete"
+    """No frontier left: finished."""
+    NO_VIEWPOINT = "no_viewpoint"
+    """Frontiers left, none with a reachable viewpoint even with relaxed clearance: stalled."""
+    GIVEN_UP = "given_up"
+    """Only frontiers left that were given up after repeated unsuccessful visits: stalled."""
+    TIME_CAP = "time_cap"
+    """planner.time_cap_s reached: capped."""
+    SIGNAL = "signal"
+    """Stopped from outside: interrupted."""
+
+
+@dataclass(frozen=True)
 class RunSummary:
     """Written last."""
 
@@ -306,6 +356,11 @@ class RunSummary:
     decision_steps: int
     path_length_m: float
     wall_time_s: float
+    termination: Termination | None = None  # None when the rollout's own summary never came
+    termination_detail: str = ""  # one line, e.g. how many frontiers and cells were left
+    frontiers_left: int = 0  # frontiers (of at least min_frontier_cells) at the end
+    frontier_cells_left: int = 0
+    end_game: EndGame = field(default_factory=EndGame)
 
 
 Record = RunStart | ScanRecord | StepRecord | RunSummary

@@ -24,7 +24,9 @@ from explorer.planning.decision import Decision, decide
 from explorer.planning.frontiers import detect_frontiers
 from explorer.planning.paths import inflate, polyline_cells
 from explorer.records import (
+    EndGame,
     FrontierSet,
+    GoalEnd,
     PredictionSet,
     Record,
     RunStart,
@@ -33,6 +35,7 @@ from explorer.records import (
     ScanRecord,
     StepRecord,
     StepTimings,
+    Termination,
 )
 from explorer.world.floorplan import Plan, load_plan
 
@@ -88,11 +91,16 @@ def rollout(
     yield RunStart.of(
         config.to_dict(), plan_json=plan.source_text, geometry=env.geometry, metrics=metrics
     )
-    status = RunStatus.FINISHED
+    cap = config.planner.time_cap_s
+    pc = config.planner
+    status, termination, detail = RunStatus.FINISHED, Termination.COMPLETE, ""
+    left = FrontierSet.empty()
+    ended_on_step = False
     step = 0
+    end_game = EndGameTracker()
     # Start: the footprint is already free; one full turn in place, scanning.
     env.scan()
-    yield _scan_record(env, step)
+    yield end_game.scan(_scan_record(env, step), env.path_length_m)
     turn_ticks = math.ceil(
         2 * math.pi / config.robot.angular_speed_radps / config.sensor.scan_period_s
     )
@@ -101,63 +109,168 @@ def rollout(
         if stop():
             break
         env.tick(None, spin_rad=spin)
-        yield _scan_record(env, step)
+        yield end_game.scan(_scan_record(env, step), env.path_length_m)
+    previous_end = GoalEnd.NONE
     while True:
         if stop():
-            status = RunStatus.INTERRUPTED
+            status, termination = RunStatus.INTERRUPTED, Termination.SIGNAL
             break
         if at_time_cap(env):
-            status = RunStatus.CAPPED
+            status, termination = RunStatus.CAPPED, Termination.TIME_CAP
+            detail = f"simulated time reached planner.time_cap_s = {cap:g} s"
             break
         planned = _decide(env, config, metrics, predictor, step)
-        yield _step_record(env, step, planned)
+        yield _step_record(env, step, planned, previous_end)
         frontiers, decision = planned.frontiers, planned.decision
         goal = decision.goal
         if goal is None:
+            ended_on_step = True
+            status, termination, detail, left = _why_no_goal(env, config, frontiers)
             break
+        end_game.decision(env.coverage)
         follower = PathFollower(
             decision.waypoints_xy_m,
             goal.pose.yaw_rad,
             speed_mps=config.robot.linear_speed_mps,
             turn_radps=config.robot.angular_speed_radps,
-            tolerance_m=config.planner.goal_tolerance_m,
+            tolerance_m=pc.goal_tolerance_m,
         )
         goal_cells = frontiers.cells_of(goal.frontier_index)
         watch = PathWatch(env, decision.waypoints_xy_m)
         progress: deque[tuple[float, float]] = deque(maxlen=_stuck_window(config) + 1)
+        previous_end = GoalEnd.REACHED
         while True:
             env.tick(follower)
-            yield _scan_record(env, step)
+            yield end_game.scan(_scan_record(env, step), env.path_length_m)
             if follower.done:
                 if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
                     # Reached without seeing any cell of the goal frontier (the metric's best
                     # yaw looked elsewhere): turn to face the frontier, scanning.
-                    yield from _look_at(
+                    for record in _look_at(
                         env, follower, frontiers.centroids_ij[goal.frontier_index], step
-                    )
+                    ):
+                        yield end_game.scan(record, env.path_length_m)
                 # Still nothing seen: a failed attempt. Frontiers that fail
                 # max_goal_attempts times are given up, else they trap the robot until the cap.
                 if not env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].any():
-                    env.attempts[goal_cells[:, 0], goal_cells[:, 1]] += 1
+                    previous_end = _count_attempt(env, config, goal_cells)
                 break
             if at_time_cap(env) or stop():
                 break
             if env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].all():
+                previous_end = GoalEnd.CLEARED
                 break
             if watch.blocked(env):
+                previous_end = GoalEnd.BLOCKED
                 break
             progress.append((env.pose.x_m, env.pose.y_m))
-            if _stuck(progress):
+            if _stuck(progress, pc.stuck_distance_m):
+                previous_end = GoalEnd.STUCK
+                if decision.relaxed:
+                    # A relaxed path the body cannot drive must not be retried forever.
+                    _count_attempt(env, config, goal_cells)
                 break
         step += 1
+    if not ended_on_step and status is not RunStatus.INTERRUPTED:
+        left = _frontiers(env, config, excluded=None)
     yield RunSummary(
         status=status,
         exploration_time_s=env.sim_time_s,
         coverage=float(env.coverage),
-        decision_steps=step + (1 if status is RunStatus.FINISHED else 0),
+        decision_steps=step + (1 if ended_on_step else 0),
         path_length_m=env.path_length_m,
         wall_time_s=time.perf_counter() - wall0,
+        termination=termination,
+        termination_detail=detail,
+        frontiers_left=left.count,
+        frontier_cells_left=int(left.cells_ij.shape[0]),
+        end_game=end_game.result(env.sim_time_s, env.path_length_m),
     )
+
+
+def _count_attempt(env: ExplorationEnv, config: RunConfig, cells: np.ndarray) -> GoalEnd:
+    """One more unsuccessful attempt on these frontier cells; GIVEN_UP once they drop out."""
+    env.attempts[cells[:, 0], cells[:, 1]] += 1
+    if (env.attempts[cells[:, 0], cells[:, 1]] >= config.planner.max_goal_attempts).any():
+        return GoalEnd.GIVEN_UP
+    return GoalEnd.UNSEEN
+
+
+def _frontiers(
+    env: ExplorationEnv, config: RunConfig, *, excluded: np.ndarray | None
+) -> FrontierSet:
+    pose = env.pose
+    return detect_frontiers(
+        env.map.free,
+        env.map.unknown,
+        env.geometry.world_to_cell(pose.x_m, pose.y_m),
+        min_cells=config.planner.min_frontier_cells,
+        excluded=excluded,
+    )
+
+
+def _why_no_goal(
+    env: ExplorationEnv, config: RunConfig, frontiers: FrontierSet
+) -> tuple[RunStatus, Termination, str, FrontierSet]:
+    """No goal this step: finished only if no frontier at all is left, else stalled."""
+    if frontiers.count:
+        cells = int(frontiers.cells_ij.shape[0])
+        return (
+            RunStatus.STALLED,
+            Termination.NO_VIEWPOINT,
+            f"{frontiers.count} frontier(s), {cells} cells, had no reachable viewpoint "
+            "(normal and relaxed clearance, wide search)",
+            frontiers,
+        )
+    everything = _frontiers(env, config, excluded=None)
+    if everything.count:
+        cells = int(everything.cells_ij.shape[0])
+        return (
+            RunStatus.STALLED,
+            Termination.GIVEN_UP,
+            f"{everything.count} frontier(s), {cells} cells, left after "
+            f"{config.planner.max_goal_attempts} unsuccessful visits",
+            everything,
+        )
+    return RunStatus.FINISHED, Termination.COMPLETE, "no frontier left", everything
+
+
+class EndGameTracker:
+    """First times (and path lengths) at 90/95/99% coverage, and decisions after 99%."""
+
+    THRESHOLDS = (0.90, 0.95, 0.99)
+
+    def __init__(self) -> None:
+        self.first: dict[float, tuple[float, float]] = {}  # threshold -> (time, path length)
+        self.decisions_after_99 = 0
+
+    def scan(self, record: ScanRecord, path_length_m: float) -> ScanRecord:
+        for thr in self.THRESHOLDS:
+            if thr not in self.first and record.coverage >= thr:
+                self.first[thr] = (record.sim_time_s, path_length_m)
+        return record
+
+    def decision(self, coverage: float) -> None:
+        if coverage >= 0.99:
+            self.decisions_after_99 += 1
+
+    def result(self, end_time_s: float, path_length_m: float) -> EndGame:
+        def at(thr: float, k: int) -> float | None:
+            return self.first[thr][k] if thr in self.first else None
+
+        def after(thr: float, k: int, end: float) -> float | None:
+            return end - self.first[thr][k] if thr in self.first else None
+
+        return EndGame(
+            time_to_90_s=at(0.90, 0),
+            time_to_95_s=at(0.95, 0),
+            time_to_99_s=at(0.99, 0),
+            time_after_95_s=after(0.95, 0, end_time_s),
+            time_after_99_s=after(0.99, 0, end_time_s),
+            distance_after_95_m=after(0.95, 1, path_length_m),
+            distance_after_99_m=after(0.99, 1, path_length_m),
+            decisions_after_99=self.decisions_after_99,
+        )
 
 
 @dataclass(frozen=True)
@@ -180,13 +293,7 @@ def _decide(
     t_step = t0 = time.perf_counter()
     excluded = env.attempts >= config.planner.max_goal_attempts
     pose = env.pose
-    frontiers = detect_frontiers(
-        env.map.free,
-        env.map.unknown,
-        env.geometry.world_to_cell(pose.x_m, pose.y_m),
-        min_cells=config.planner.min_frontier_cells,
-        excluded=excluded,
-    )
+    frontiers = _frontiers(env, config, excluded=excluded)
     frontiers_s = time.perf_counter() - t0
     prediction = None
     network_s = None
@@ -205,9 +312,31 @@ def _decide(
     layers = decision_layers(env.map.log_odds, env.map.observed, prediction)
     layers_s = time.perf_counter() - t0
     decision = decide(
-        layers, frontiers, pose, env.geometry, config, metrics=metrics, rng=env.viewpoint_rng
+        layers,
+        frontiers,
+        pose,
+        env.geometry,
+        config,
+        metrics=metrics,
+        rng=env.viewpoint_rng,
+        wide_rng=env.wide_rng,
     )
     d = decision.timings_s
+    if decision.goal is None and frontiers.count and config.planner.relaxed_clearance:
+        # Frontiers left but no reachable viewpoint on the normally inflated map: whatever
+        # the robot drove into, a less conservative clearance may get it out again.
+        decision = decide(
+            layers,
+            frontiers,
+            pose,
+            env.geometry,
+            config,
+            metrics=metrics,
+            rng=env.viewpoint_rng,
+            wide_rng=env.wide_rng,
+            relaxed=True,
+        )
+        d = d + decision.timings_s
     timings = StepTimings(
         frontiers_s=frontiers_s,
         network_s=network_s,
@@ -236,8 +365,8 @@ class PathWatch:
     """Detects a path that became blocked: an obstacle seen after planning on its cells.
 
     Only obstacles that appear after planning count (the planner already avoided the
-    others), and only farther than the robot radius + one cell from the robot, so that the
-    robot's own surroundings never trigger an endless replanning loop.
+    others), and only farther than the robot radius + planner.blocked_margin_cells from the
+    robot, so that the robot's own surroundings never trigger an endless replanning loop.
     """
 
     def __init__(self, env: ExplorationEnv, waypoints_xy_m: np.ndarray) -> None:
@@ -245,6 +374,7 @@ class PathWatch:
         uv = g.world_to_uv_array(waypoints_xy_m)
         self.cells = polyline_cells(uv, g.shape)
         self.radius_cells = g.cells(env.config.robot.radius_m)
+        self.margin_cells = env.config.planner.blocked_margin_cells
         # Only obstacles within the radius of a path cell matter: inflate just the path's
         # bounding box, padded by the radius, instead of the whole map at every tick.
         pad = int(math.ceil(self.radius_cells)) + 1
@@ -268,27 +398,29 @@ class PathWatch:
         g = env.geometry
         u, v = g.world_to_cell_uv(env.pose.x_m, env.pose.y_m)
         d = np.hypot(self.cells[new, 1] + 0.5 - u, self.cells[new, 0] + 0.5 - v)
-        return bool((d > self.radius_cells + 1.0).any())
+        return bool((d > self.radius_cells + self.margin_cells).any())
 
 
-def _stuck_window(config: RunConfig, window_s: float = 3.0) -> int:
-    """Ticks over which a robot with a path left must move at least 5 cm."""
-    return int(round(window_s / config.sensor.scan_period_s))
+def _stuck_window(config: RunConfig) -> int:
+    """Ticks over which a robot with a path left must move at least stuck_distance_m."""
+    return int(round(config.planner.stuck_window_s / config.sensor.scan_period_s))
 
 
-def _stuck(progress: deque[tuple[float, float]]) -> bool:
-    """No more than 5 cm of movement over the last few seconds while a path is left."""
+def _stuck(progress: deque[tuple[float, float]], distance_m: float) -> bool:
+    """Less than distance_m of movement over the stuck window while a path is left."""
     if len(progress) < (progress.maxlen or 0):
         return False
     (x0, y0), (x1, y1) = progress[0], progress[-1]
-    return math.hypot(x1 - x0, y1 - y0) < 0.05
+    return math.hypot(x1 - x0, y1 - y0) < distance_m
 
 
 def _scan_record(env: ExplorationEnv, step: int) -> ScanRecord:
     return ScanRecord(sim_time_s=env.sim_time_s, step=step, pose=env.pose, coverage=env.coverage)
 
 
-def _step_record(env: ExplorationEnv, step: int, planned: Planned) -> StepRecord:
+def _step_record(
+    env: ExplorationEnv, step: int, planned: Planned, previous_end: GoalEnd
+) -> StepRecord:
     decision = planned.decision
     return StepRecord(
         step=step,
@@ -304,6 +436,8 @@ def _step_record(env: ExplorationEnv, step: int, planned: Planned) -> StepRecord
         prediction=planned.prediction,
         timings_s=planned.timings_s,
         scan_ranges_m=_scan_ranges(env),
+        previous_goal_end=previous_end,
+        relaxed_clearance=decision.relaxed,
     )
 
 

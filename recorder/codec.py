@@ -26,8 +26,10 @@ from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
 from explorer.errors import InputError
 from explorer.mapping.grid import GridGeometry
 from explorer.records import (
+    EndGame,
     FrontierSet,
     Goal,
+    GoalEnd,
     Pose2D,
     PredictionSet,
     RunStatus,
@@ -35,6 +37,7 @@ from explorer.records import (
     ScanRecord,
     StepRecord,
     StepTimings,
+    Termination,
     ViewpointSet,
 )
 from recorder import schema
@@ -118,6 +121,8 @@ def encode_step(step: StepRecord) -> Any:
     msg.has_prediction = step.prediction is not None
     if step.scan_ranges_m is not None:
         array_to_proto(step.scan_ranges_m, msg.scan_ranges_m)
+    msg.previous_goal_end = str(step.previous_goal_end)
+    msg.relaxed_clearance = bool(step.relaxed_clearance)
     return msg
 
 
@@ -345,6 +350,8 @@ def decode_step(
         scan_ranges_m=(
             array_from_proto(msg.scan_ranges_m) if msg.HasField("scan_ranges_m") else None
         ),
+        previous_goal_end=GoalEnd(msg.previous_goal_end),
+        relaxed_clearance=msg.relaxed_clearance,
     )
 
 
@@ -388,18 +395,40 @@ def decode_wall_time(msg: Any) -> float:
     return next((e.seconds for e in msg.entries if e.name == WALL_TIME), math.nan)
 
 
+_END_GAME_TIMES = (
+    "time_to_90_s",
+    "time_to_95_s",
+    "time_to_99_s",
+    "time_after_95_s",
+    "time_after_99_s",
+    "distance_after_95_m",
+    "distance_after_99_m",
+)
+
+
 def encode_status(summary: RunSummary) -> Any:
     """The status message: the summary without its wall time (that goes to /explog/timing)."""
+    e = summary.end_game
+    times = {
+        k: math.nan if getattr(e, k) is None else float(getattr(e, k)) for k in _END_GAME_TIMES
+    }
     return schema.Status(
         status=summary.status,
         exploration_time_s=float(summary.exploration_time_s),
         coverage=float(summary.coverage),
         decision_steps=int(summary.decision_steps),
         path_length_m=float(summary.path_length_m),
+        termination="" if summary.termination is None else str(summary.termination),
+        termination_detail=summary.termination_detail,
+        frontiers_left=int(summary.frontiers_left),
+        frontier_cells_left=int(summary.frontier_cells_left),
+        decisions_after_99=int(e.decisions_after_99),
+        **times,
     )
 
 
 def decode_status(msg: Any, wall_time_s: float) -> RunSummary:
+    times = {k: getattr(msg, k) for k in _END_GAME_TIMES}
     return RunSummary(
         status=RunStatus(msg.status),
         exploration_time_s=msg.exploration_time_s,
@@ -407,4 +436,12 @@ def decode_status(msg: Any, wall_time_s: float) -> RunSummary:
         decision_steps=msg.decision_steps,
         path_length_m=msg.path_length_m,
         wall_time_s=wall_time_s,
+        termination=Termination(msg.termination) if msg.termination else None,
+        termination_detail=msg.termination_detail,
+        frontiers_left=msg.frontiers_left,
+        frontier_cells_left=msg.frontier_cells_left,
+        end_game=EndGame(
+            decisions_after_99=msg.decisions_after_99,
+            **{k: None if math.isnan(v) else v for k, v in times.items()},
+        ),
     )

@@ -45,9 +45,14 @@ def test_steps_and_coverage_follow_the_log(frames) -> None:
     steps = frames.steps.filter(pl.col("log") == str(ALL))
     assert steps["step"].to_list() == [s.step for s in log.steps]
     assert steps["previous_goal_end"][0] == "start"
+    assert steps["previous_goal_end"][1:].to_list() == [
+        str(s.previous_goal_end) for s in log.steps[1:]
+    ]
     assert set(steps["previous_goal_end"][1:]) <= {
         "reached",
-        "frontier_observed",
+        "cleared",
+        "unseen",
+        "given_up",
         "stuck",
         "blocked",
     }
@@ -67,7 +72,10 @@ def test_viewpoints_reproduce_the_runs_own_choice(frames) -> None:
     own = vp.filter(pl.col("metric") == "PI_m")
     # The planner's rule applied to the logged values and recomputed costs picks the goal.
     assert (own["metric_choice"] == own["chosen"]).all()
-    assert own["chosen"].sum() == 6  # one goal per step but the final one
+    from recorder import read_log
+
+    # One goal per step but the final one.
+    assert own["chosen"].sum() == len(read_log(ALL).steps) - 1
     per_step = vp.group_by("step", "metric").agg(pl.col("metric_choice").sum())
     assert set(per_step["metric_choice"]) <= {0, 1}
 

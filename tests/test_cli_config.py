@@ -36,7 +36,16 @@ def test_every_field_is_an_option_with_its_docstring_as_help() -> None:
     for name in config_fields():
         assert _flag(name) in text, name
     assert "lambda of U = I * exp(-lambda * cost)." in text
-    assert text.count("(default: 0.05)") == 1  # the default, once, from the dataclass
+    # The default, once per field that has it, from the dataclass.
+    defaults = RunConfig(env_path="x").to_dict()
+    fields_at_005 = [
+        (part, name)
+        for part, values in defaults.items()
+        if isinstance(values, dict)
+        for name, v in values.items()
+        if v == 0.05 and not isinstance(v, bool)
+    ]
+    assert text.count("(default: 0.05)") == len(fields_at_005) >= 1
 
 
 def test_dotted_options_set_any_field_and_aliases_still_work(tmp_path: Path) -> None:

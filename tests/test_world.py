@@ -18,7 +18,7 @@ def _world(pose: Pose2D, noise: float = 0.0, seed: int = 0) -> World:
     return World(
         BOX,
         robot=RobotConfig(),
-        sensor=SensorConfig(range_noise_std_m=noise),
+        sensor=SensorConfig(range_noise_std_m=noise, wall_model="segment"),
         start=pose,
         noise_rng=np.random.default_rng(seed),
     )
@@ -39,7 +39,7 @@ def test_far_walls_give_max_range_readings() -> None:
     w = World(
         np.array([[10.0, -5.0, 10.0, 5.0]]),
         robot=RobotConfig(),
-        sensor=SensorConfig(range_noise_std_m=0.0),
+        sensor=SensorConfig(range_noise_std_m=0.0, wall_model="segment"),
         start=Pose2D(0.0, 0.0, 0.0),
         noise_rng=np.random.default_rng(0),
     )

@@ -19,6 +19,7 @@ from explorer.errors import InputError
 
 def describe_log(path: Path) -> str:
     """The text ``explog info`` prints: steps, channels, duration, method, how the run ended."""
+    from explog.commands.run import termination_lines
     from recorder import read_log
 
     log = read_log(path)
@@ -47,6 +48,7 @@ def describe_log(path: Path) -> str:
             f"exploration time  {s.exploration_time_s:.1f} s",
             f"coverage          {s.coverage:.4f}",
             f"path length       {s.path_length_m:.2f} m",
+            *termination_lines(s),
             f"wall time         {s.wall_time_s:.2f} s",
         ]
     lines += [

@@ -136,6 +136,27 @@ def _progress(config: RunConfig, enabled: bool) -> RunProgress | None:
     return RunProgress(config.method, config.planner.time_cap_s)
 
 
+def _time(value: float | None, unit: str = "s") -> str:
+    return "not reached" if value is None else f"{value:.1f} {unit}"
+
+
+def termination_lines(s: RunSummary) -> list[str]:
+    """Why the run ended and how it spent its last percent (``explog run`` and ``info``)."""
+    e = s.end_game
+    reason = str(s.termination) if s.termination is not None else "unknown (no rollout summary)"
+    if s.termination_detail:
+        reason += f": {s.termination_detail}"
+    return [
+        f"termination       {reason}",
+        f"frontiers left    {s.frontiers_left} ({s.frontier_cells_left} cells)",
+        f"time to 90/95/99% {_time(e.time_to_90_s)} / {_time(e.time_to_95_s)} / "
+        f"{_time(e.time_to_99_s)}",
+        f"after 95%         {_time(e.time_after_95_s)}, {_time(e.distance_after_95_m, 'm')}",
+        f"after 99%         {_time(e.time_after_99_s)}, {_time(e.distance_after_99_m, 'm')}, "
+        f"{e.decisions_after_99} decisions",
+    ]
+
+
 def format_summary(result: RunResult) -> str:
     s = result.summary
     lines = [
@@ -144,6 +165,7 @@ def format_summary(result: RunResult) -> str:
         f"coverage          {s.coverage:.4f}",
         f"decision steps    {s.decision_steps}",
         f"path length       {s.path_length_m:.2f} m",
+        *termination_lines(s),
         f"wall time         {s.wall_time_s:.2f} s (logging {result.logging_s:.2f} s)",
         f"log               {result.mcap_path}",
     ]

@@ -14,10 +14,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from explorer import registry
-from explorer.config import PlannerConfig, RunConfig
+from explorer.config import RunConfig
 from explorer.mapping.grid import GridGeometry
 from explorer.metrics import BeamModel, MapLayers, evaluate_positions
-from explorer.planning.paths import astar, distance_field, inflate, sees_any, shortcut_path
+from explorer.planning.paths import (
+    astar,
+    distance_field,
+    inflate,
+    sees_any,
+    shortcut_path,
+    weighted_distance_field,
+    weighted_path,
+)
 from explorer.records import FrontierSet, Goal, Pose2D, ViewpointSet
 from explorer.registry import BeamMap
 
@@ -32,6 +40,14 @@ class DecisionTimings:
     metrics_s: float
     planning_path_s: float
 
+    def __add__(self, other: DecisionTimings) -> DecisionTimings:
+        return DecisionTimings(
+            planning_field_s=self.planning_field_s + other.planning_field_s,
+            viewpoints_s=self.viewpoints_s + other.viewpoints_s,
+            metrics_s=self.metrics_s + other.metrics_s,
+            planning_path_s=self.planning_path_s + other.planning_path_s,
+        )
+
 
 @dataclass(frozen=True)
 class Decision:
@@ -42,6 +58,7 @@ class Decision:
     path_cells_ij: np.ndarray  # (P, 2) int64 A* cells from the robot to the goal
     waypoints_xy_m: np.ndarray  # (K, 2) float64 straight-line waypoints, robot first, goal last
     timings_s: DecisionTimings
+    relaxed: bool = False  # planned with the relaxed clearance (the normal plan found no goal)
 
 
 def passable_map(
@@ -66,6 +83,41 @@ def passable_map(
     return passable
 
 
+@dataclass(frozen=True)
+class PlanningField:
+    """The maps one decision plans on (normal or relaxed clearance)."""
+
+    passable: np.ndarray  # (H, W) bool, normal clearance
+    plan_map: np.ndarray  # (H, W) bool, cells viewpoints and paths may use
+    dist_cells: np.ndarray  # (H, W) float64 path cost from the robot, in cells (inf: none)
+    cell_cost: np.ndarray | None  # (H, W) float64 per-cell cost factor (relaxed only)
+
+
+def planning_field(
+    layers: MapLayers,
+    geometry: GridGeometry,
+    pose: Pose2D,
+    config: RunConfig,
+    *,
+    relaxed: bool = False,
+) -> PlanningField:
+    """Passable maps and the path-cost field of one decision (docs/method.md section 4.3)."""
+    pc = config.planner
+    passable = passable_map(layers.occupied, layers.unknown, geometry, pose, config.robot.radius_m)
+    robot_cell = geometry.world_to_cell(pose.x_m, pose.y_m)
+    if not relaxed:
+        return PlanningField(passable, passable, distance_field(passable, robot_cell), None)
+    loose = passable_map(
+        layers.occupied,
+        layers.unknown,
+        geometry,
+        pose,
+        max(config.robot.radius_m - pc.relaxed_clearance_m, 0.0),
+    )
+    cell_cost = np.where(passable, 1.0, np.where(loose, pc.relaxed_cost_factor, np.inf))
+    return PlanningField(passable, loose, weighted_distance_field(cell_cost, robot_cell), cell_cost)
+
+
 def decide(
     layers: MapLayers,
     frontiers: FrontierSet,
@@ -75,36 +127,69 @@ def decide(
     *,
     metrics: Sequence[str],
     rng: np.random.Generator,
+    wide_rng: np.random.Generator | None = None,
+    relaxed: bool = False,
 ) -> Decision:
-    """Sample viewpoints, score them with ``metrics``, pick the goal by ``config.method``."""
+    """Sample viewpoints, score them with ``metrics``, pick the goal by ``config.method``.
+
+    A frontier none of whose regular candidates survives gets the wide search
+    (``planner.wide_*``, drawn from ``wide_rng`` so that the regular stream ``rng`` does not
+    depend on it). ``relaxed``: plan on the map inflated by ``radius - relaxed_clearance_m``,
+    the cells that only this keeps passable costing ``relaxed_cost_factor`` per cell, and
+    search every frontier widely (the caller's fallback when the normal plan finds no goal).
+    """
     t0 = time.perf_counter()
     pc = config.planner
-    passable = passable_map(layers.occupied, layers.unknown, geometry, pose, config.robot.radius_m)
+    field = planning_field(layers, geometry, pose, config, relaxed=relaxed)
+    passable, plan_map, dist_cells = field.passable, field.plan_map, field.dist_cells
     robot_cell = geometry.world_to_cell(pose.x_m, pose.y_m)
-    dist_cells = distance_field(passable, robot_cell)
     free = ~layers.unknown & ~layers.occupied
     max_range_cells = geometry.cells(config.sensor.max_range_m)
     planning_field_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     xy, owner = [], []
+    allowed = free & plan_map
     for f in range(frontiers.count):
-        for _ in range(pc.viewpoint_max_batches):
-            kept = _sample_positions(
-                frontiers.centroids_ij[f],
-                _sight_targets(frontiers.cells_of(f)),
-                geometry,
-                pc,
-                free & passable,
-                dist_cells,
-                layers.occupied,
-                max_range_cells,
-                rng,
-            )
-            xy.extend(kept)
-            owner.extend([f] * len(kept))
-            if kept:
-                break
+        cells = frontiers.cells_of(f)
+        kept: list[tuple[float, float]] = []
+        if not relaxed:
+            for _ in range(pc.viewpoint_max_batches):
+                kept = _sample_positions(
+                    frontiers.centroids_ij[f],
+                    _sight_targets(cells, pc.sight_targets),
+                    geometry,
+                    pc.viewpoints_per_frontier,
+                    pc.viewpoint_min_radius_m,
+                    pc.viewpoint_max_radius_m,
+                    allowed,
+                    dist_cells,
+                    layers.occupied,
+                    max_range_cells,
+                    rng,
+                )
+                if kept:
+                    break
+        if not kept and pc.wide_search and wide_rng is not None:
+            targets = _sight_targets(cells, pc.wide_sight_targets)
+            for _ in range(pc.wide_max_batches):
+                kept = _sample_positions(
+                    frontiers.centroids_ij[f],
+                    targets,
+                    geometry,
+                    pc.wide_viewpoints_per_frontier,
+                    0.0,
+                    pc.wide_max_radius_m,
+                    allowed,
+                    dist_cells,
+                    layers.occupied,
+                    max_range_cells,
+                    wide_rng,
+                )
+                if kept:
+                    break
+        xy.extend(kept)
+        owner.extend([f] * len(kept))
     xy_m = np.array(xy, np.float64).reshape(-1, 2)
     frontier_index = np.array(owner, np.int32)
     viewpoints_s = time.perf_counter() - t0
@@ -144,8 +229,17 @@ def decide(
     waypoints = np.zeros((0, 2), np.float64)
     if goal is not None:
         goal_cell = geometry.world_to_cell(goal.pose.x_m, goal.pose.y_m)
-        path_cells, _ = astar(passable, robot_cell, goal_cell)
-        pts = shortcut_path(passable, path_cells)  # (K, 2) (v, u) cell coordinates
+        if relaxed:
+            assert field.cell_cost is not None
+            path_cells = weighted_path(field.cell_cost, robot_cell, goal_cell)
+            # Straight segments over normal cells or the planned ones only: the relaxed path
+            # keeps to the costly cells no longer than it has to.
+            corridor = passable.copy()
+            corridor[path_cells[:, 0], path_cells[:, 1]] = True
+            pts = shortcut_path(corridor, path_cells)
+        else:
+            path_cells, _ = astar(passable, robot_cell, goal_cell)
+            pts = shortcut_path(passable, path_cells)  # (K, 2) (v, u) cell coordinates
         inner = np.stack(geometry.uv_to_world(pts[1:-1, 1], pts[1:-1, 0]), axis=1)
         waypoints = np.vstack([[pose.x_m, pose.y_m], inner, [goal.pose.x_m, goal.pose.y_m]])
     timings = DecisionTimings(
@@ -154,10 +248,10 @@ def decide(
         metrics_s=metrics_s,
         planning_path_s=time.perf_counter() - t0,
     )
-    return Decision(viewpoints, goal, path_cells, waypoints, timings)
+    return Decision(viewpoints, goal, path_cells, waypoints, timings, relaxed=relaxed)
 
 
-def _sight_targets(cells_ij: np.ndarray, most: int = 16) -> np.ndarray:
+def _sight_targets(cells_ij: np.ndarray, most: int) -> np.ndarray:
     """Up to ``most`` cells spread evenly along a frontier, for the visibility test."""
     if len(cells_ij) <= most:
         return cells_ij.astype(np.int64)
@@ -169,7 +263,9 @@ def _sample_positions(
     centroid_ij: np.ndarray,
     targets_ij: np.ndarray,
     geometry: GridGeometry,
-    pc: PlannerConfig,
+    n: int,
+    min_radius_m: float,
+    max_radius_m: float,
     allowed: np.ndarray,
     dist_cells: np.ndarray,
     occupied: np.ndarray,
@@ -183,9 +279,8 @@ def _sample_positions(
     with a line of sight within sensor range to at least one cell of the frontier.
     """
     cx_m, cy_m = geometry.cell_center_m(centroid_ij[0], centroid_ij[1])
-    n = pc.viewpoints_per_frontier
     # Both draws are made for the whole batch so the stream never depends on the map.
-    radius = rng.uniform(pc.viewpoint_min_radius_m, pc.viewpoint_max_radius_m, n)
+    radius = rng.uniform(min_radius_m, max_radius_m, n)
     angle = rng.uniform(0.0, 2.0 * math.pi, n)
     px = cx_m + radius * np.cos(angle)
     py = cy_m + radius * np.sin(angle)

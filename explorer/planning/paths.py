@@ -146,6 +146,70 @@ def astar(
 
 
 @nb.njit(cache=True, nogil=True)
+def _weighted_search(cost: np.ndarray, si: int, sj: int) -> tuple[np.ndarray, np.ndarray]:
+    """Dijkstra over cells whose entry costs ``cost`` per cell of length (inf = impassable)."""
+    h, w = cost.shape
+    dist = np.full(h * w, np.inf)
+    parent = np.full(h * w, -1, np.int64)
+    closed = np.zeros(h * w, np.bool_)
+    cap = 8 * h * w + 8
+    keys = np.empty(cap)
+    vals = np.empty(cap, np.int64)
+    start = si * w + sj
+    dist[start] = 0.0
+    size = _heap_push(keys, vals, 0, 0.0, start)
+    while size > 0:
+        _, c, size = _heap_pop(keys, vals, size)
+        if closed[c]:
+            continue
+        closed[c] = True
+        i = c // w
+        j = c % w
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                if di == 0 and dj == 0:
+                    continue
+                ni = i + di
+                nj = j + dj
+                if ni < 0 or nj < 0 or ni >= h or nj >= w or not math.isfinite(cost[ni, nj]):
+                    continue
+                if di != 0 and dj != 0:
+                    if not (math.isfinite(cost[i, nj]) and math.isfinite(cost[ni, j])):
+                        continue
+                n = ni * w + nj
+                nd = dist[c] + (SQRT2 if di != 0 and dj != 0 else 1.0) * cost[ni, nj]
+                if nd < dist[n]:
+                    dist[n] = nd
+                    parent[n] = c
+                    size = _heap_push(keys, vals, size, nd, n)
+    return dist.reshape(h, w), parent
+
+
+def weighted_distance_field(cost: np.ndarray, start_ij: tuple[int, int]) -> np.ndarray:
+    """(H, W) float64 least cost from the start; a move's cost is its length in cells times
+    the ``cost`` of the cell it enters ((H, W) float64 >= 1, inf = impassable)."""
+    dist, _ = _weighted_search(np.ascontiguousarray(cost, np.float64), start_ij[0], start_ij[1])
+    return dist
+
+
+def weighted_path(
+    cost: np.ndarray, start_ij: tuple[int, int], goal_ij: tuple[int, int]
+) -> np.ndarray:
+    """(P, 2) int64 least-cost cell path, start first (empty if the goal is unreachable)."""
+    dist, parent = _weighted_search(
+        np.ascontiguousarray(cost, np.float64), start_ij[0], start_ij[1]
+    )
+    if not math.isfinite(float(dist[goal_ij])):
+        return np.zeros((0, 2), np.int64)
+    w = cost.shape[1]
+    cells = [goal_ij[0] * w + goal_ij[1]]
+    while cells[-1] != start_ij[0] * w + start_ij[1]:
+        cells.append(int(parent[cells[-1]]))
+    flat = np.array(cells[::-1], np.int64)
+    return np.stack([flat // w, flat % w], axis=1)
+
+
+@nb.njit(cache=True, nogil=True)
 def line_clear(passable: np.ndarray, u0: float, v0: float, u1: float, v1: float) -> bool:
     du = u1 - u0
     dv = v1 - v0

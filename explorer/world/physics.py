@@ -1,7 +1,8 @@
 """The physical world: pymunk static walls, the circular robot body and the depth camera.
 
-The camera is reduced to one horizontal scan line of n beams; each beam is a pymunk segment
-query against the walls (the robot's own shape is filtered out). Range noise comes from the
+The camera is reduced to one horizontal scan line of n beams; each beam stops at the
+rasterised walls (:mod:`explorer.world.sensing`, the default) or is a pymunk segment query
+against the walls (the robot's own shape is filtered out). Range noise comes from the
 generator handed in, never from a global RNG.
 """
 
@@ -14,8 +15,10 @@ import numpy as np
 import pymunk
 
 from explorer.config import RobotConfig, SensorConfig
+from explorer.mapping.grid import GridGeometry
 from explorer.mapping.raycast import beam_angles
 from explorer.records import Pose2D
+from explorer.world.sensing import raster_ranges
 
 _WALLS = 0b01
 _ROBOT = 0b10
@@ -43,15 +46,22 @@ class World:
         sensor: SensorConfig,
         start: Pose2D,
         noise_rng: np.random.Generator,
+        raster_walls: tuple[np.ndarray, GridGeometry] | None = None,
     ) -> None:
-        """``segments_m`` is (N, 4) float64 x1, y1, x2, y2 of every wall segment."""
+        """``segments_m`` is (N, 4) float64 x1, y1, x2, y2 of every wall segment.
+
+        ``raster_walls`` (the ground truth's (H, W) bool occupied cells and their grid) is
+        what the beams stop at when ``sensor.wall_model`` is ``raster``; motion always
+        collides with the segments.
+        """
         self.robot_config = robot
         self.sensor = sensor
         self._noise_rng = noise_rng
+        if sensor.wall_model == "raster" and raster_walls is None:
+            raise ValueError("wall_model 'raster' needs raster_walls")
+        self._raster = raster_walls if sensor.wall_model == "raster" else None
         self.space = pymunk.Space()
-        # pymunk's default slop (0.1 length units) would let the body sink 10 cm into a wall:
-        # half the thickness of an interior wall in metres.
-        self.space.collision_slop = 0.001
+        self.space.collision_slop = robot.collision_slop_m
         for x1, y1, x2, y2 in np.asarray(segments_m, np.float64):
             wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2), 0.0)
             wall.filter = pymunk.ShapeFilter(categories=_WALLS)
@@ -89,6 +99,8 @@ class World:
         s = self.sensor
         x, y = self.body.position
         angles = beam_angles(self.yaw_rad, s.fov_rad, s.n_beams)
+        if self._raster is not None:
+            return self._raster_scan(float(x), float(y), angles)
         ranges = np.full(s.n_beams, s.max_range_m)
         hits = np.zeros(s.n_beams, bool)
         for k, a in enumerate(angles):
@@ -103,6 +115,34 @@ class World:
         ranges = np.where(hits, noisy, s.max_range_m)
         hits = hits & (noisy < s.max_range_m)
         return Scan(float(x), float(y), angles, ranges, hits)
+
+    def _raster_scan(self, x: float, y: float, angles: np.ndarray) -> Scan:
+        """Beams against the rasterised walls; a hit stays inside the wall cell it entered.
+
+        The true range is where the beam enters the first occupied ground-truth cell; the
+        noisy range is clamped to the part of the beam inside that cell, so a hit marks a cell
+        the ground truth marks occupied and no beam passes through a wall cell. Noise draws
+        are made for every beam, so the stream does not depend on the map.
+        """
+        assert self._raster is not None
+        occupied, g = self._raster
+        s = self.sensor
+        res = g.resolution_m
+        u, v = g.world_to_cell_uv(x, y)
+        span = raster_ranges(occupied, u, v, angles, s.max_range_m / res) * res  # (n, 2) m
+        hits = np.isfinite(span[:, 0])
+        true = np.where(hits, span[:, 0], s.max_range_m)
+        noise = self._noise_rng.normal(0.0, s.range_noise_std_m, s.n_beams)
+        noisy = np.clip(true + noise, 0.0, s.max_range_m)
+        # A wall within range is a hit whatever the noise: a noisy "no return" would mark the
+        # wall cell free, up to the maximum range.
+        # 1e-4 of a cell inside the entry and exit faces (the middle of a corner clipped
+        # thinner than that): the mapper's end cell is this cell.
+        with np.errstate(invalid="ignore"):  # inf - inf where nothing was hit
+            inset = np.minimum(1e-4 * res, np.maximum(span[:, 1] - span[:, 0], 0.0) / 2)
+            inner = np.clip(noisy, span[:, 0] + inset, span[:, 1] - inset)
+        ranges = np.where(hits, inner, s.max_range_m)
+        return Scan(x, y, angles, ranges, hits)
 
 
 def wrap_angle(a: float) -> float:

@@ -10,6 +10,7 @@ Grid convention: :mod:`explorer.mapping.grid`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -40,14 +41,20 @@ class GroundTruth:
         return ~self.occupied
 
 
-def plan_geometry(plan: FloorPlan, *, resolution_m: float, margin_m: float) -> GridGeometry:
-    """Grid covering the plan's bbox plus ``margin_m`` on every side."""
+def plan_geometry(
+    plan: FloorPlan, *, resolution_m: float, margin_m: float, offset_m: float = 0.0
+) -> GridGeometry:
+    """Grid covering the plan's bbox plus ``margin_m`` on every side.
+
+    ``offset_m`` moves the origin that much further down and left in x and y (a fraction
+    of a cell), so the walls fall elsewhere inside their cells.
+    """
     if not (math.isfinite(resolution_m) and resolution_m > 0):
         raise InputError(f"resolution_m must be a positive number, got {resolution_m!r}")
     if not (math.isfinite(margin_m) and margin_m >= 0):
         raise InputError(f"margin_m must be a non-negative number, got {margin_m!r}")
-    ox = plan.bbox_min[0] - margin_m
-    oy = plan.bbox_min[1] - margin_m
+    ox = plan.bbox_min[0] - margin_m - offset_m
+    oy = plan.bbox_min[1] - margin_m - offset_m
     # The small tolerance keeps an exact multiple from gaining a spurious extra column.
     width = max(1, math.ceil((plan.bbox_max[0] + margin_m - ox) / resolution_m - 1e-9))
     height = max(1, math.ceil((plan.bbox_max[1] + margin_m - oy) / resolution_m - 1e-9))
@@ -137,18 +144,33 @@ def mark_segments(segments_m: np.ndarray, geometry: GridGeometry) -> np.ndarray:
     return out
 
 
-def rasterize(plan: Plan, *, resolution_m: float = 0.1, margin_m: float = 0.5) -> GroundTruth:
+def rasterize(
+    plan: Plan, *, resolution_m: float = 0.1, margin_m: float = 0.5, offset_m: float = 0.0
+) -> GroundTruth:
     """Ground truth of ``plan``: occupied = outside the polygon or touched by an edge; for a
     grid plan, the grid resampled with "occupied wins" (:mod:`explorer.world.gridmap`).
+
+    ``offset_m``: see :func:`plan_geometry`.
 
     Raises InputError for a non-positive resolution, a negative margin, or a plan that leaves
     no free cell at this resolution.
     """
     if isinstance(plan, GridPlan):
         geometry = plan.geometry(resolution_m=resolution_m, margin_m=margin_m)
+        if offset_m:
+            # One more row and column keep the margin covered after the shift.
+            geometry = dataclasses.replace(
+                geometry,
+                origin_x_m=geometry.origin_x_m - offset_m,
+                origin_y_m=geometry.origin_y_m - offset_m,
+                height=geometry.height + 1,
+                width=geometry.width + 1,
+            )
         occupied = plan.ground_truth_occupied(geometry)
     else:
-        geometry = plan_geometry(plan, resolution_m=resolution_m, margin_m=margin_m)
+        geometry = plan_geometry(
+            plan, resolution_m=resolution_m, margin_m=margin_m, offset_m=offset_m
+        )
         inside = fill_polygon(plan, geometry)
         occupied = ~inside | mark_segments(plan.segments(), geometry)
     if occupied.all():

@@ -98,6 +98,13 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
                 "(B,) float64 ranges of the latest scan's beams, NaN = no return; absent if "
                 "not recorded (schema 1.0 and 1.1)",
             ),
+            (
+                "string",
+                "previous_goal_end",
+                15,
+                "reached, cleared, unseen, given_up, blocked, stuck",
+            ),
+            ("bool", "relaxed_clearance", 16, "goal planned with the relaxed clearance"),
         ),
     ),
     (
@@ -150,11 +157,23 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
         "Status",
         "How the run ended (topic /explog/status, once, last).",
         (
-            ("string", "status", 1, "finished, capped or interrupted"),
+            ("string", "status", 1, "finished, capped, stalled or interrupted"),
             ("double", "exploration_time_s", 2, "simulated"),
             ("double", "coverage", 3, ""),
             ("int64", "decision_steps", 4, ""),
             ("double", "path_length_m", 5, ""),
+            ("string", "termination", 6, "complete, no_viewpoint, given_up, time_cap, signal"),
+            ("string", "termination_detail", 7, "one line"),
+            ("int64", "frontiers_left", 8, ""),
+            ("int64", "frontier_cells_left", 9, ""),
+            ("double", "time_to_90_s", 10, "NaN: coverage never reached 90%"),
+            ("double", "time_to_95_s", 11, "NaN: never reached"),
+            ("double", "time_to_99_s", 12, "NaN: never reached"),
+            ("double", "time_after_95_s", 13, "NaN: never reached"),
+            ("double", "time_after_99_s", 14, "NaN: never reached"),
+            ("double", "distance_after_95_m", 15, "NaN: never reached"),
+            ("double", "distance_after_99_m", 16, "NaN: never reached"),
+            ("int64", "decisions_after_99", 17, "goals chosen at coverage >= 99%"),
         ),
     ),
 )
