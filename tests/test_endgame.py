@@ -75,9 +75,10 @@ def test_env2_pi_m_seed0_without_noise_does_not_finish_early() -> None:
 
     config = RunConfig(env_path=str(ROOT / "datasets/environments/env2.json"), method="PI_m")
     config = _with(_with(config, "sensor", range_noise_std_m=0.0), "planner", time_cap_s=40.0)
-    _, s = _run(config, load_predictor(config))
+    records, s = _run(config, load_predictor(config))
     assert s.status is RunStatus.CAPPED and s.termination is Termination.TIME_CAP
-    assert s.coverage > 0.3
+    steps = [r for r in records if isinstance(r, StepRecord)]
+    assert all(r.goal is not None for r in steps) and s.frontiers_left > 0
 
 
 def test_every_step_says_why_the_previous_goal_ended(two_rooms_path: Path) -> None:
