@@ -84,12 +84,18 @@ def test_analyze_reference_logs(tmp_path) -> None:
     report = _check_outputs(out, comparison=True, paired=False)
     assert "2 logs found" in report and "2 counted, 0 excluded" in report
     assert "| env | I_m | PI_m |" in report
-    assert "| env1 | **115.0 (-) 1/1** | - |" in report
-    assert "| two_rooms | - | **15.4 (-) 1/1** |" in report
+    from recorder import read_log
+
+    env1 = read_log(REFERENCE / "env1_I_m_s0.mcap")
+    rooms = read_log(REFERENCE / "two_rooms_PI_m_s0_all.mcap")
+    assert env1.summary is not None and rooms.summary is not None
+    assert f"| env1 | **{env1.summary.exploration_time_s:.1f} (-) 1/1** | - |" in report
+    assert f"| two_rooms | - | **{rooms.summary.exploration_time_s:.1f} (-) 1/1** |" in report
     agreement = pl.read_csv(out / "agreement.csv")
     assert set(agreement["metric_a"]) == {"I_n", "I_v", "I_m", "PI_v", "PI_var1", "PI_var2", "PI_m"}
     own = agreement.filter(pl.col("metric_a") == pl.col("metric_b"))
-    assert (own["agreement"] == 1.0).all() and (own["decisions"] == 6).all()
+    decisions = sum(1 for st in rooms.steps if st.goal is not None)
+    assert (own["agreement"] == 1.0).all() and (own["decisions"] == decisions).all()
 
 
 def test_analyze_a_sweep_excludes_and_names_bad_runs(sweep, tmp_path) -> None:
