@@ -50,17 +50,6 @@ class MetricSpec:
     unit: str = "1"
     """Unit of the metric's values, for plot names (e.g. ``nats``)."""
 
-    @property
-    def unit(self) -> str:
-        """Unit of the metric's values, for plots (the Rerun sink names its series by it)."""
-        if self.beam_map is BeamMap.NONE:
-            return "1"
-        if self.name in ("I_m", "PI_m"):
-            return "nats"
-        if self.name in ("PI_var1", "PI_var2"):
-            return "variance sum"
-        return "cells"
-
 
 _SHIPPED = (
     MetricSpec("I_n", "$I_n$", False, BeamMap.NONE, False, None),
