@@ -43,7 +43,8 @@ def frontier_values(vp: pl.DataFrame) -> pl.DataFrame:
 
 
 def choices(vp: pl.DataFrame) -> pl.DataFrame:
-    """Long: (log, env, method, step, metric, frontier, run_frontier) per decision x metric."""
+    """Long: (log, env, method, step, metric, frontier, utility, run_frontier, frontiers) per
+    decision x metric; ``frontiers`` counts the frontiers there were to choose from."""
     run = vp.filter(pl.col("chosen")).select(
         "log", "step", pl.col("frontier").alias("run_frontier")
     )
@@ -51,7 +52,13 @@ def choices(vp: pl.DataFrame) -> pl.DataFrame:
     own = vp.filter(pl.col("metric_choice")).select(
         "log", "env", "method", "step", "metric", "frontier", "utility"
     )
-    return own.join(run, on=["log", "step"]).sort("log", "step", "metric")
+    # Frontiers with a viewpoint at the decision: with one, every metric agrees trivially.
+    options = vp.group_by("log", "step").agg(pl.col("frontier").n_unique().alias("frontiers"))
+    return (
+        own.join(run, on=["log", "step"])
+        .join(options, on=["log", "step"])
+        .sort("log", "step", "metric")
+    )
 
 
 def choices_wide(chosen: pl.DataFrame) -> pl.DataFrame:

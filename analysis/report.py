@@ -287,6 +287,34 @@ def _comparison(frames: Frames, counted: pl.DataFrame, tmp: Path) -> list[str]:
         "choose the same goal frontier (each replayed with the planner's rule).",
     )
     write_table(agree_text, agree, tmp / "agreement")
+    contested = chosen.filter(pl.col("frontiers") >= 2)
+    n_contested = contested.select("log", "step").unique().height
+    agree_panels = [
+        ("all decisions", compare.square(agree, "agreement", metrics), metrics, metrics)
+    ]
+    contested_lines = [
+        f"{n_contested} of the {n_dec} decisions had at least two frontiers to choose from; at "
+        "the others every metric agrees trivially.",
+        "",
+    ]
+    if n_contested:
+        agree_c = compare.agreement(contested)
+        agree_c_text = matrix_table(
+            agree_c,
+            "agreement",
+            metrics,
+            f"The same over the {n_contested} decisions with at least two frontiers.",
+        )
+        write_table(agree_c_text, agree_c, tmp / "agreement_contested")
+        agree_panels.append(
+            (
+                "decisions with >= 2 frontiers",
+                compare.square(agree_c, "agreement", metrics),
+                metrics,
+                metrics,
+            )
+        )
+        contested_lines += [agree_c_text.caption, "", agree_c_text.markdown(), ""]
     ranks = compare.rank_correlations(vp)
     tau_text = matrix_table(
         ranks,
@@ -311,14 +339,7 @@ def _comparison(frames: Frames, counted: pl.DataFrame, tmp: Path) -> list[str]:
 
     _figures(
         plot_matrices(
-            [
-                (
-                    "agreement of chosen frontiers",
-                    compare.square(agree, "agreement", metrics),
-                    metrics,
-                    metrics,
-                )
-            ],
+            agree_panels,
             vmin=0.0,
             vmax=1.0,
             colorbar="share of decisions",
@@ -361,6 +382,7 @@ def _comparison(frames: Frames, counted: pl.DataFrame, tmp: Path) -> list[str]:
         "",
         agree_text.markdown(),
         "",
+        *contested_lines,
         "![agreement](fig_agreement.png)",
         "",
         "### Rank correlations of viewpoint scores",

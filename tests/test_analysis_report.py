@@ -74,6 +74,8 @@ def _check_outputs(out: Path, *, comparison: bool, paired: bool) -> str:
     for stem in figures:
         assert f"]({stem}.png)" in report
     assert "sample standard deviations" in report
+    if comparison:
+        assert "had at least two frontiers to choose from" in report
     return report
 
 

@@ -91,7 +91,7 @@ def test_metric_choice_follows_the_planner_rule() -> None:
     # the utility picks frontier 1 although the run (chosen) went to frontier 0.
     chosen = compare.choices(vp)
     assert dict(zip(chosen["metric"], chosen["frontier"], strict=True)) == {"A": 1, "B": 0}
-    assert set(chosen["run_frontier"]) == {0}
+    assert set(chosen["run_frontier"]) == {0} and set(chosen["frontiers"]) == {2}
     agree = compare.agreement(chosen)
     off = agree.filter(pl.col("metric_a") != pl.col("metric_b"))
     assert (off["agreement"] == 0.0).all() and (off["decisions"] == 1).all()
