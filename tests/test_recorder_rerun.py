@@ -116,6 +116,9 @@ def test_view_web_serves_the_recording_for_a_browser(
     i = command.index("--web-viewer-port")
     url = logs.web_viewer_url(web_port=int(command[i + 1]), grpc_port=int(command[i + 3]))
     assert url.startswith("http://127.0.0.1:") and "%2Fproxy" in url
+    # After a live --web run the web viewer is up already: only the stream is served.
+    stream = logs.view_log(run_dir / "run.rrd", grpc_only=True, dry_run=True)
+    assert "--serve-grpc" in stream and "--serve-web" not in stream
 
 
 def test_live_run_options_are_checked(

@@ -97,7 +97,11 @@ def web_viewer_url(
     return f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
 
 
-def viewer_command(recording: Path, *, web: bool = False) -> list[str]:
+def viewer_command(recording: Path, *, web: bool = False, grpc_only: bool = False) -> list[str]:
+    """The rerun command that opens ``recording``: a window, the web viewer plus its gRPC
+    stream (``web``), or only the stream (``grpc_only``: the web viewer is served already)."""
+    if grpc_only:
+        return [*rerun_executable(), "--serve-grpc", "--port", str(GRPC_PORT), str(recording)]
     if web:
         return [
             *rerun_executable(),
@@ -111,13 +115,16 @@ def viewer_command(recording: Path, *, web: bool = False) -> list[str]:
     return [*rerun_executable(), str(recording)]
 
 
-def view_log(path: Path, *, web: bool = False, dry_run: bool = False) -> list[str]:
+def view_log(
+    path: Path, *, web: bool = False, grpc_only: bool = False, dry_run: bool = False
+) -> list[str]:
     """Open the Rerun viewer on a ``.rrd``, or on an MCAP log replayed to a temporary ``.rrd``.
 
     Returns the viewer command; with ``dry_run`` only builds it (and still replays an MCAP).
     """
     if not path.is_file():
         raise FileNotFoundError(2, "no such log file", str(path))
+    web = web or grpc_only
     if not web and not has_display():
         raise InputError(NO_DISPLAY + "; pass --web to serve it to a browser")
     tmp: Path | None = None
@@ -129,7 +136,7 @@ def view_log(path: Path, *, web: bool = False, dry_run: bool = False) -> list[st
         tmp = Path(tempfile.mkdtemp(prefix="explog-view-"))
         recording = tmp / (path.name.split(".")[0] + ".rrd")
         replay_to_rrd(path, recording)
-    command = viewer_command(recording, web=web)
+    command = viewer_command(recording, web=web, grpc_only=grpc_only)
     try:
         if not dry_run and web:
             print(f"explog: web viewer at {web_viewer_url()}; Ctrl-C to stop", file=sys.stderr)

@@ -218,5 +218,6 @@ def run_command(ctx: typer.Context) -> None:
         raise typer.Exit(code=130)
     if live is not None and live.mode == "web" and result.rrd_path is not None:
         # The live stream ended with the run; serve the finished recording on the same
-        # address, so that the browser can reload it whole.
-        view_log(result.rrd_path, web=True)
+        # address (the web viewer itself is still served by this process), so that the
+        # browser can reload it whole.
+        view_log(result.rrd_path, grpc_only=True)
