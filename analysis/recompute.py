@@ -17,6 +17,7 @@ import polars as pl
 
 from explorer import registry
 from explorer.config import RunConfig
+from explorer.errors import InputError
 from explorer.metrics import BeamModel, evaluate_positions
 from explorer.metrics.prediction_map import decision_layers
 from explorer.registry import BeamMap
@@ -50,7 +51,10 @@ class StepCheck:
 
 
 def recompute_log(log: LogData) -> list[StepCheck]:
-    config = RunConfig.from_dict(dict(log.start.config))
+    try:
+        config = RunConfig.from_dict(dict(log.start.config))
+    except (TypeError, ValueError, KeyError) as exc:  # InputError is a ValueError
+        raise InputError(f"{log.path}: the logged configuration is not valid ({exc})") from None
     model = BeamModel.from_config(config.sensor, config.mapping, config.planner)
     g = log.start.geometry
     checks = []

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import signal
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -11,7 +12,54 @@ import typer
 
 from explorer.errors import InputError
 
-app = typer.Typer(
+
+class _App(typer.Typer):
+    """The console entry point: one exit-code rule for every command (README, "Exit codes").
+
+    0 done on a complete log; 1 a check ran and failed; 2 bad input (a usage error too, in one
+    stderr line instead of a box); 130 / 143 once SIGINT / SIGTERM was caught, whatever the
+    command was doing (an interrupt that surfaces inside a C extension as another error too).
+    """
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        from explog import signals
+
+        try:  # typer >= 0.20 vendors click
+            from typer._click.exceptions import ClickException
+        except ImportError:  # pragma: no cover (older typer)
+            from click.exceptions import ClickException  # type: ignore[assignment]
+
+        kwargs["standalone_mode"] = False
+        try:
+            with signals.signals_raise():
+                code = super().__call__(*args, **kwargs)
+        except BaseException as exc:
+            code = _exit_code(exc, ClickException)
+        if signals.exit_code() is not None:
+            code = signals.exit_code()
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _exit_code(exc: BaseException, usage: type) -> int:
+    from explog import signals
+
+    if isinstance(exc, SystemExit) and signals.exit_code() is None:
+        raise exc
+    if isinstance(exc, usage) and signals.exit_code() is None:
+        if type(exc).__name__ == "NoArgsIsHelpError":  # the help was printed
+            return 0
+        message = " ".join(exc.format_message().split())  # type: ignore[attr-defined]
+        command = getattr(getattr(exc, "ctx", None), "command_path", None) or "explog"
+        print(f"explog: error: {message} (see {command} --help)", file=sys.stderr)
+        return 2
+    if signals.exit_code() is None:
+        raise exc
+    name = signal.Signals(signals.received[0]).name
+    print(f"explog: interrupted by {name}", file=sys.stderr)
+    return signals.exit_code() or 130
+
+
+app = _App(
     name="explog",
     help="Logging-centric reproducibility toolkit for information-driven robot exploration.",
     no_args_is_help=True,

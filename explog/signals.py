@@ -26,6 +26,33 @@ class Interrupted(KeyboardInterrupt):
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
+received: list[int] = []
+"""Every SIGINT/SIGTERM this process caught, in order: the CLI exits with 128 + the first."""
+
+
+def exit_code() -> int | None:
+    """128 + the first signal caught (130 after SIGINT, 143 after SIGTERM), None if none."""
+    return 128 + received[0] if received else None
+
+
+@contextmanager
+def signals_raise() -> Iterator[None]:
+    """Outside a run: SIGINT and SIGTERM raise :class:`Interrupted` (recorded in ``received``)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        received.append(signum)
+        raise Interrupted(signum)
+
+    previous = {s: signal.signal(s, handler) for s in SIGNALS}
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+
 
 class StopRequest:
     """Callable flag: True once SIGINT/SIGTERM arrived inside :func:`stop_on_signals`."""
@@ -54,6 +81,7 @@ def stop_on_signals() -> Iterator[StopRequest]:
         return
 
     def handler(signum: int, frame: FrameType | None) -> None:
+        received.append(signum)
         if stop.signum is None:
             stop.signum = signum
         elif stop.hard_stop:

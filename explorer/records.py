@@ -19,8 +19,12 @@ import numpy as np
 from explorer import registry
 from explorer.mapping.grid import GridGeometry
 
-RECORD_SCHEMA_VERSION = "1.2"
-"""major.minor of the record layout; a reader refuses an unknown major version."""
+RECORD_SCHEMA_VERSION = "2.0"
+"""major.minor of the record layout; a reader refuses an unknown major version.
+
+1.1: compact prediction messages, Foxglove-ready channels; 1.2: scan beams in the step record.
+2.0: the run's description (configuration, plan, inputs' sha256) and provenance moved from an
+unchecked MCAP metadata record into CRC-covered attachments."""
 
 
 @dataclass(frozen=True)
@@ -267,9 +271,13 @@ class RunStart:
     seed: int  # the run seed (viewers name recordings by plan, method and seed)
     plan_name: str  # the plan file's stem, e.g. "env1"
     record_schema_version: str = RECORD_SCHEMA_VERSION
+    inputs: Mapping[str, str] = field(default_factory=dict)
+    """sha256 (hex) of each input file the run read, e.g. ``plan_sha256``, ``weights_sha256``."""
     provenance: Mapping[str, str] = field(default_factory=dict)
     """Hashes the result depends on (config, package sources, weights) and the git commit;
-    filled by the composition root (explog/provenance.py), empty from a bare rollout."""
+    filled by the composition root (explog/provenance.py), empty from a bare rollout. Stored
+    in the log's CRC-covered provenance attachment, outside the messages, so it never changes
+    a message digest; read back as given."""
 
     @staticmethod
     def of(

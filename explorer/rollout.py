@@ -7,11 +7,12 @@ builders, analysis of a live run) iterate; the rollout knows nothing about them.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -88,9 +89,14 @@ def rollout(
     metrics = metrics_for(config, with_prediction=predictor is not None)
     if registry.get(config.method).needs_prediction and predictor is None:
         raise ValueError(f"method {config.method} needs a predictor")
-    yield RunStart.of(
+    inputs = {"plan_sha256": hashlib.sha256(plan.source_text.encode()).hexdigest()}
+    weights_sha256 = getattr(predictor, "weights_sha256", "")
+    if predictor is not None and weights_sha256:
+        inputs["weights_sha256"] = str(weights_sha256)
+    start = RunStart.of(
         config.to_dict(), plan_json=plan.source_text, geometry=env.geometry, metrics=metrics
     )
+    yield replace(start, inputs=inputs)
     cap = config.planner.time_cap_s
     pc = config.planner
     status, termination, detail = RunStatus.FINISHED, Termination.COMPLETE, ""

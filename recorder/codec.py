@@ -429,8 +429,13 @@ def encode_status(summary: RunSummary) -> Any:
 
 def decode_status(msg: Any, wall_time_s: float) -> RunSummary:
     times = {k: getattr(msg, k) for k in _END_GAME_TIMES}
+    try:
+        status = RunStatus(msg.status)
+    except ValueError:
+        known = ", ".join(s.value for s in RunStatus)
+        raise InputError(f"status record says {msg.status!r}, not one of {known}") from None
     return RunSummary(
-        status=RunStatus(msg.status),
+        status=status,
         exploration_time_s=msg.exploration_time_s,
         coverage=msg.coverage,
         decision_steps=msg.decision_steps,

@@ -27,7 +27,7 @@ from mcap_protobuf.schema import build_file_descriptor_set
 
 from explorer.records import Pose2D, RunStart, RunSummary, ScanRecord, StepRecord
 from recorder import codec, display, schema, topics, wire
-from recorder.provenance import run_metadata
+from recorder.provenance import attachment_bytes, run_description, run_provenance
 
 _FOXGLOVE = {
     "foxglove.FrameTransform": FrameTransform,
@@ -61,6 +61,7 @@ class McapSink:
             use_statistics=True,
             use_summary_offsets=True,
             enable_crcs=True,
+            enable_data_crcs=True,
         )
         self._writer.start(profile=topics.PROFILE, library=topics.LIBRARY)
         self._flush_every = flush_every_steps
@@ -113,9 +114,29 @@ class McapSink:
 
     def start(self, start: RunStart) -> None:
         self._start = start
-        self._writer.add_metadata(topics.METADATA_NAME, run_metadata(start))
+        # The description and provenance go into attachments, whose CRC the reader checks;
+        # create/log time 0 keeps their bytes free of wall-clock values.
+        contents = {
+            topics.RUN_ATTACHMENT: run_description(start),
+            topics.PROVENANCE_ATTACHMENT: run_provenance(start),
+        }
+        for name, content in contents.items():
+            self._writer.add_attachment(
+                create_time=0,
+                log_time=0,
+                name=name,
+                media_type=topics.ATTACHMENT_MEDIA_TYPE,
+                data=attachment_bytes(content),
+            )
+        self._writer.add_metadata(
+            topics.METADATA_NAME,
+            {
+                "record_schema_version": start.record_schema_version,
+                "attachments": ",".join(topics.ATTACHMENTS),
+            },
+        )
         self._register_channels()
-        self._file.flush()  # the metadata survives a kill before the first step
+        self.flush()  # the run's description survives a kill before the first step
 
     def scan(self, scan: ScanRecord) -> None:
         # Scans wait for the next step (or the end) and are then written in one tight loop:

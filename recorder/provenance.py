@@ -9,6 +9,7 @@ import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 from explorer.records import RunStart
 
@@ -79,25 +80,39 @@ def cpu_info() -> str:
     return f"{model} ({os.cpu_count()} logical CPUs)"
 
 
-def run_metadata(start: RunStart) -> dict[str, str]:
-    """The ``explog`` metadata record: everything needed to interpret and reproduce the run.
+def run_description(start: RunStart) -> dict[str, Any]:
+    """The ``explog/run.json`` attachment: what the run was (same for the same run anywhere).
 
-    Versions, commit and CPU are looked up once per process (a sweep worker pays once)."""
-    config = dict(start.config)
+    Keys: ``record_schema_version``, ``config`` (RunConfig.to_dict()), ``plan_json`` (the plan
+    file's text), ``geometry``, ``metrics``, ``inputs`` (sha256 of the plan and the weights).
+    Config fields added by other components arrive through ``config`` unchanged.
+    """
     return {
         "record_schema_version": start.record_schema_version,
-        "config": json.dumps(config),
-        "seed": str(start.seed),
-        "method": start.method,
-        "env_path": str(config["env_path"]),
+        "config": dict(start.config),
         "plan_json": start.plan_json,
-        "geometry": json.dumps(start.geometry.to_dict()),
-        "metrics": json.dumps(list(start.metrics)),
-        "package_versions": json.dumps(dict(package_versions())),
+        "geometry": start.geometry.to_dict(),
+        "metrics": list(start.metrics),
+        "inputs": dict(start.inputs),
+    }
+
+
+def run_provenance(start: RunStart) -> dict[str, Any]:
+    """The ``explog/provenance.json`` attachment: who and what wrote the run.
+
+    Machine fields (``git_commit``, ``package_versions``, ``cpu``, ``platform``) plus every key
+    of ``RunStart.provenance`` (a caller's key never replaces a machine field). Versions,
+    commit and CPU are looked up once per process (a sweep worker pays once).
+    """
+    machine: dict[str, Any] = {
         "git_commit": git_commit(),
-        # config, source and weights hashes (explog/provenance.py), also on their own
-        "provenance": json.dumps(dict(start.provenance), sort_keys=True),
-        **{k: str(v) for k, v in start.provenance.items() if k != "git_commit"},
+        "package_versions": dict(package_versions()),
         "cpu": cpu_info(),
         "platform": platform.platform(),
     }
+    return {**dict(start.provenance), **machine}
+
+
+def attachment_bytes(content: dict[str, Any]) -> bytes:
+    """Canonical JSON (sorted keys, no NaN) so the same content gives the same bytes."""
+    return json.dumps(content, sort_keys=True, allow_nan=False, indent=1).encode()

@@ -117,8 +117,16 @@ def test_mcap_without_explog_metadata_is_refused(tmp_path: Path) -> None:
 
 def test_unknown_major_schema_version_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "future.mcap"
-    _foreign_mcap(path, {"record_schema_version": "2.0"})
-    with pytest.raises(InputError, match="schema version 2.0"):
+    _foreign_mcap(path, {"record_schema_version": "3.0"})
+    with pytest.raises(InputError, match="schema version 3.0"):
+        read_log(path)
+
+
+def test_older_schema_is_named_as_such(tmp_path: Path) -> None:
+    # Schema 1.0 kept configuration and plan in an unchecked metadata record.
+    path = tmp_path / "old.mcap"
+    _foreign_mcap(path, {"record_schema_version": "1.0", "config": "{}"})
+    with pytest.raises(InputError, match="log schema 1.0 is older than this explog reads"):
         read_log(path)
 
 

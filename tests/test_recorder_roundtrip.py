@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -10,7 +9,7 @@ import numpy as np
 import pytest
 
 from explorer.errors import InputError
-from explorer.records import RunStart, RunSummary, ScanRecord, StepRecord
+from explorer.records import RECORD_SCHEMA_VERSION, RunStart, RunSummary, ScanRecord, StepRecord
 from recorder import RunWriter, read_log, topics
 from recorder.schema import proto_source
 from tests.recorder_fixtures import assert_steps_equal, make_run
@@ -85,10 +84,10 @@ def test_channels_are_the_documented_ones(tmp_path: Path) -> None:
     assert counts[topics.TF] == 6 + 3 + 3  # map -> base_link at scans and steps, + camera
     assert counts[topics.PREDICTION] == counts[topics.PRED_MEAN] == counts[topics.PRED_VARIANCE]
     assert counts[topics.TIMING] == 3 + 1 and counts[topics.STATUS] == 1
-    meta = log.metadata
-    assert json.loads(meta["config"])["seed"] == 0
-    assert set(json.loads(meta["package_versions"])) >= {"numpy", "mcap", "rerun-sdk", "explog"}
-    assert meta["record_schema_version"] == log.start.record_schema_version
+    assert log.start.config["seed"] == 0
+    assert set(log.provenance["package_versions"]) >= {"numpy", "mcap", "rerun-sdk", "explog"}
+    assert {"git_commit", "cpu", "platform"} <= set(log.provenance)
+    assert log.start.record_schema_version == RECORD_SCHEMA_VERSION
 
 
 def test_committed_proto_file_matches_the_schema() -> None:
@@ -133,7 +132,7 @@ def test_writer_rejects_records_out_of_contract(tmp_path: Path) -> None:
         writer.write(step)
     summary = records[-1]
     assert isinstance(summary, RunSummary)
-    writer.write(summary)
+    writer.write(replace(summary, decision_steps=1))
     with pytest.raises(ValueError):
         writer.write(step)
     writer.close()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
@@ -24,7 +23,7 @@ def describe_log(path: Path) -> str:
 
     log = read_log(path)
     cfg = log.start.config
-    versions = json.loads(log.metadata.get("package_versions", "{}"))
+    versions = dict(log.provenance.get("package_versions") or {})
     if not log.truncated:
         ending = log.status
     elif log.summary is None:
@@ -55,7 +54,7 @@ def describe_log(path: Path) -> str:
         f"metrics           {', '.join(log.start.metrics)}",
         f"schema            {log.start.record_schema_version}",
         f"written by        explog {versions.get('explog', '?')}, "
-        f"git {log.metadata.get('git_commit') or 'unknown'}",
+        f"git {log.provenance.get('git_commit') or 'unknown'}",
         "channels",
     ]
     width = max((len(t) for t in log.channels), default=0)
@@ -173,6 +172,11 @@ def replay_command(
 
     data = replay_to_rrd(log, rrd, overwrite=overwrite)
     print(f"wrote {rrd} ({len(data.steps)} steps, {len(data.scans)} scans)")
+    if not data.complete:
+        print(
+            f"note: {log} is truncated (its writer was killed); the recording holds its "
+            f"{len(data.steps)} whole steps",
+        )
 
 
 @app.command("view")

@@ -99,8 +99,10 @@ def resolve_device(device: str) -> str:
 class Predictor:
     """The trained network in eval mode with MC dropout; one call predicts a whole step."""
 
-    def __init__(self, model: UNet, *, device: str = "cpu") -> None:
+    def __init__(self, model: UNet, *, device: str = "cpu", weights_sha256: str = "") -> None:
         self.model = model.eval().to(device)
+        self.weights_sha256 = weights_sha256
+        """sha256 of the weights file loaded ("" when built from a model in memory)."""
         self.device = device
         self.config = model.config
         # Eval-mode weights are fixed: fold BN and build the phase kernels once.
@@ -112,7 +114,8 @@ class Predictor:
         from explorer.prediction.weights import load_weights
 
         dev = resolve_device(device)
-        return Predictor(load_weights(weights_path, device=dev).model, device=dev)
+        loaded = load_weights(weights_path, device=dev)
+        return Predictor(loaded.model, device=dev, weights_sha256=loaded.sha256)
 
     def inputs(
         self, log_odds: np.ndarray, observed: np.ndarray, centroids_ij: np.ndarray

@@ -13,8 +13,10 @@ config builds; any problem is one :class:`InputError` line.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +36,8 @@ class LoadedWeights:
     model: UNet
     config: ModelConfig
     info: dict[str, Any]
+    sha256: str = ""
+    """sha256 (hex) of the file's bytes, the ones the model was built from."""
 
 
 def save_weights(path: str | Path, model: UNet, *, info: dict[str, Any] | None = None) -> None:
@@ -62,15 +66,17 @@ def _fix(path: Path) -> str:
 
 def load_weights(path: str | Path, *, device: str = "cpu") -> LoadedWeights:
     """Build the model a weights file describes and load it; InputError on any problem."""
-    from safetensors import safe_open
+    from safetensors.torch import load as load_tensors
 
     path = Path(path)
     if not path.is_file():
         raise InputError(f"weights file not found: {_fix(path)}")
     try:
-        with safe_open(str(path), framework="pt", device="cpu") as f:
-            metadata = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (not a dict)
+        # One read: the sha256 the log records is that of the bytes the model is built from.
+        data = path.read_bytes()
+        sha256 = hashlib.sha256(data).hexdigest()
+        metadata = _safetensors_metadata(data)
+        tensors = load_tensors(data)
     except Exception as exc:  # safetensors raises its own error types, or OSError
         raise InputError(
             f"weights file is truncated or not safetensors ({type(exc).__name__}): {_fix(path)}"
@@ -106,4 +112,16 @@ def load_weights(path: str | Path, *, device: str = "cpu") -> LoadedWeights:
             raise InputError(f"weights tensor {name!r} has NaN or inf values: {_fix(path)}")
     model.load_state_dict(tensors)
     model.eval()
-    return LoadedWeights(model=model.to(device), config=config, info=info)
+    return LoadedWeights(model=model.to(device), config=config, info=info, sha256=sha256)
+
+
+def _safetensors_metadata(data: bytes) -> dict[str, str]:
+    """The ``__metadata__`` of a safetensors file's JSON header (8-byte length, then JSON)."""
+    (length,) = struct.unpack("<Q", data[:8])
+    if length > len(data) - 8:
+        raise ValueError("header longer than the file")
+    header = json.loads(data[8 : 8 + length].decode("utf-8"))
+    meta = header.get("__metadata__") or {}
+    if not isinstance(meta, dict):
+        raise ValueError("__metadata__ is not an object")
+    return {str(k): str(v) for k, v in meta.items()}
