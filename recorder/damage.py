@@ -79,7 +79,9 @@ def truncations(data: bytes, rng: np.random.Generator, n: int) -> Iterator[tuple
         yield f"cut at {cut}", data[:cut]
 
 
-def byte_flips(data: bytes, rng: np.random.Generator, per_region: int) -> Iterator[tuple[str, bytes]]:
+def byte_flips(
+    data: bytes, rng: np.random.Generator, per_region: int
+) -> Iterator[tuple[str, bytes]]:
     """One flipped byte (XOR with a random non-zero value) at random places of every region."""
     by_name: dict[str, list[Region]] = {}
     for r in regions(data):
@@ -173,12 +175,16 @@ def rewrite(
         for sid, s in sorted(summary.schemas.items()):
             schema_ids[sid] = w.register_schema(s.name, s.encoding, s.data)
         for cid, c in sorted(summary.channels.items()):
-            channel_ids[cid] = w.register_channel(c.topic, c.message_encoding, schema_ids[c.schema_id])
+            channel_ids[cid] = w.register_channel(
+                c.topic, c.message_encoding, schema_ids[c.schema_id]
+            )
         last_step = None
         for _schema, channel, message in items:
             out_msgs = [(message.sequence, message.log_time, message.data)]
             if transform is not None:
-                out_msgs = transform(channel.topic, message.sequence, message.log_time, message.data)
+                out_msgs = transform(
+                    channel.topic, message.sequence, message.log_time, message.data
+                )
             for seq, t, data in out_msgs:
                 w.add_message(channel_ids[channel.id], t, data, t, seq)
             if channel.topic == topics.STEP and message.sequence != last_step:

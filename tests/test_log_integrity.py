@@ -126,8 +126,10 @@ def test_junk_that_decodes_badly_is_one_line(tmp_path: Path) -> None:
         path.write_bytes(data)
         for command in ("info", "verify"):
             result = runner.invoke(app, [command, str(path)])
-            assert result.exit_code == 2 and result.exception is None or isinstance(
-                result.exception, SystemExit
+            assert (
+                result.exit_code == 2
+                and result.exception is None
+                or isinstance(result.exception, SystemExit)
             )
 
 
