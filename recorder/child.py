@@ -24,9 +24,18 @@ def _serve(args: list[str]) -> int:
     source = sys.stdin.buffer
     reply: dict[str, Any]
 
+    parent_gone = False
+
     def say(message: dict[str, Any]) -> None:
-        sys.stdout.write(json.dumps(message) + "\n")
-        sys.stdout.flush()
+        # A parent that died must not cost the log: stop talking, keep writing what came.
+        nonlocal parent_gone
+        if parent_gone:
+            return
+        try:
+            sys.stdout.write(json.dumps(message) + "\n")
+            sys.stdout.flush()
+        except OSError:
+            parent_gone = True
 
     try:
         writer = RunWriter(out_dir, name, rrd, overwrite=True, flush_every_steps=flush)
@@ -35,15 +44,21 @@ def _serve(args: list[str]) -> int:
         return 1
     say({"ready": True})
     try:
+        index = 0
         while True:
             try:
                 batch = pickle.load(source)
-            except EOFError:  # the parent died: close what we have (status interrupted)
-                break
+            except (EOFError, pickle.UnpicklingError, OSError):
+                break  # the parent died (maybe mid-batch): close what we have (interrupted)
             if batch is None:
                 break
             for record in batch:
                 writer.write(record)
+            # Each step is flushed to the OS by the MCAP sink as it is written; a batch of the
+            # start or of the last scans is flushed here. Then the parent may drop the batch.
+            writer.flush()
+            say({"ack": index})
+            index += 1
         writer.close()
         reply = {"ok": True, "mcap_s": writer.mcap_s, "rrd_s": writer.rrd_s}
     except BaseException as exc:
@@ -51,10 +66,7 @@ def _serve(args: list[str]) -> int:
             writer.close()
         finally:
             reply = {"error": f"{type(exc).__name__}: {exc}"}
-    try:
-        say(reply)
-    except OSError:
-        pass
+    say(reply)
     return 0 if "ok" in reply else 1
 
 

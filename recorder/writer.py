@@ -180,6 +180,11 @@ class RunWriter:
             self._path_length_m += math.hypot(pose.x_m - last[0], pose.y_m - last[1])
         self._last_xy = (pose.x_m, pose.y_m)
 
+    def flush(self) -> None:
+        """Hand everything written so far to the OS (the MCAP sink ends its chunk)."""
+        if not self._closed:
+            self._mcap.flush()
+
     @property
     def finished(self) -> bool:
         """True once a RunSummary was written."""
@@ -234,6 +239,15 @@ class RunWriter:
         if errors:
             raise errors[0]
 
+    def adopt_name(self, mcap_path: Path, rrd_path: Path | None) -> None:
+        """Take other final names: rename both ``.partial`` files now (atomically replacing
+        what is there) and rename them to the new final names on close."""
+        self._mcap.flush()
+        for old, new in ((self.mcap_path, mcap_path), (self.rrd_path, rrd_path)):
+            if old is not None and new is not None:
+                _partial(old).replace(_partial(new))
+        self.mcap_path, self.rrd_path = mcap_path, rrd_path
+
     def __enter__(self) -> RunWriter:
         return self
 
@@ -269,5 +283,9 @@ def prepare_output(
     return mcap_path, (out_dir / f"{name}.rrd" if rrd else None)
 
 
-def _partial(path: Path) -> Path:
+def partial_path(path: Path) -> Path:
+    """Where a file is written until it is complete: ``NAME.partial``."""
     return path.with_name(path.name + PARTIAL)
+
+
+_partial = partial_path

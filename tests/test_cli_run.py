@@ -166,21 +166,20 @@ def test_sigint_during_a_real_run_leaves_an_interrupted_log(tmp_path: Path) -> N
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.time() + 60
-    partial = out / "run.mcap.partial"
-    while not partial.exists() and time.time() < deadline:
-        time.sleep(0.05)
-    first = partial.stat().st_size if partial.exists() else 0
-    # Some steps into the run: the log has grown (a chunk is flushed per decision step). Waiting
-    # on the file, not the clock, keeps the test valid on a loaded machine.
-    while partial.exists() and partial.stat().st_size <= first + 4096 and time.time() < deadline:
-        time.sleep(0.05)
-    time.sleep(0.3)
+    from explorer.errors import InputError
+    from recorder import read_log
+
+    deadline = time.time() + 120
+    steps = 0
+    while steps < 1 and time.time() < deadline:  # some steps into the run
+        time.sleep(0.1)
+        try:
+            steps = len(read_log(out / "run.mcap.partial").steps)
+        except (InputError, FileNotFoundError):
+            pass
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[:3000]
-    from recorder import read_log
-
     log = read_log(out / "run.mcap")
     assert log.status == "interrupted" and not log.truncated
     assert len(log.steps) >= 1 and log.summary is not None
