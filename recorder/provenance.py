@@ -100,8 +100,8 @@ def run_description(start: RunStart) -> dict[str, Any]:
 def run_provenance(start: RunStart) -> dict[str, Any]:
     """The ``explog/provenance.json`` attachment: who and what wrote the run.
 
-    Machine fields (``git_commit``, ``package_versions``, ``cpu``, ``platform``) plus every key
-    of ``RunStart.provenance`` (a caller's key never replaces a machine field). Versions,
+    Machine fields (``git_commit``, ``package_versions``, ``cpu``, ``platform``) and, under
+    ``caller``, ``RunStart.provenance`` as given (the reader gives it back unchanged). Versions,
     commit and CPU are looked up once per process (a sweep worker pays once).
     """
     machine: dict[str, Any] = {
@@ -110,7 +110,7 @@ def run_provenance(start: RunStart) -> dict[str, Any]:
         "cpu": cpu_info(),
         "platform": platform.platform(),
     }
-    return {**dict(start.provenance), **machine}
+    return {**machine, "caller": dict(start.provenance)}
 
 
 def attachment_bytes(content: dict[str, Any]) -> bytes:

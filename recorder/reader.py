@@ -70,7 +70,7 @@ class LogData:
     summary: RunSummary | None  # None if the writer died before its status record
     truncated: bool  # the file ends before its footer (writer killed)
     channels: Mapping[str, ChannelInfo]  # topic -> info, in channel id order
-    provenance: Mapping[str, Any]  # the explog/provenance.json attachment (git, versions, ...)
+    provenance: Mapping[str, Any]  # explog/provenance.json: git, versions, cpu + caller's keys
     start_time_s: float = 0.0  # simulated time of the first and last message (log time - epoch)
     end_time_s: float = 0.0
     _order: tuple[tuple[str, int], ...] = field(default=(), repr=False)
@@ -80,6 +80,26 @@ class LogData:
         """The run's :class:`~explorer.records.RunStatus`; ``TRUNCATED`` if no status record
         survived."""
         return self.summary.status if self.summary is not None else TRUNCATED
+
+    @property
+    def metadata(self) -> dict[str, str]:
+        """The run description and provenance flattened to strings (JSON for structures), as
+        the unchecked metadata record of schema 1.x held them; both come from checked
+        attachments here."""
+        start = self.start
+        flat: dict[str, Any] = {
+            "record_schema_version": start.record_schema_version,
+            "config": dict(start.config),
+            "seed": start.config.get("seed", ""),
+            "method": start.config.get("method", ""),
+            "env_path": start.config.get("env_path", ""),
+            "plan_json": start.plan_json,
+            "geometry": start.geometry.to_dict(),
+            "metrics": list(start.metrics),
+            **dict(start.inputs),
+            **dict(self.provenance),
+        }
+        return {k: v if isinstance(v, str) else json.dumps(v) for k, v in flat.items()}
 
     @property
     def complete(self) -> bool:
@@ -471,4 +491,7 @@ def _describe(
     provenance = _json_object(
         path, topics.PROVENANCE_ATTACHMENT, attachments[topics.PROVENANCE_ATTACHMENT]
     )
-    return start, provenance
+    caller = provenance.pop("caller", {})
+    if not isinstance(caller, dict):
+        raise _inconsistent(path, "provenance caller fields are not a JSON object")
+    return replace(start, provenance=caller), {**caller, **provenance}

@@ -153,7 +153,7 @@ def test_prediction_grids_show_the_prediction_map(run_dir: Path) -> None:
 
 
 def test_fov_and_footprint_follow_the_robot_frames(run_dir: Path) -> None:
-    config = json.loads(read_log(run_dir / "run.mcap").metadata["config"])
+    config = dict(read_log(run_dir / "run.mcap").start.config)
     fov = [m for topic, _, _, m in _decoded(run_dir / "run.mcap") if topic == topics.FOV]
     assert fov
     entities = {e.id: e for e in fov[-1].entities}
