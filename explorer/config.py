@@ -37,6 +37,10 @@ def _probability(obj: object, *names: str) -> None:
             raise InputError(f"{type(obj).__name__}.{name} must lie in (0, 1), got {value!r}")
 
 
+MAX_RANGE_M = 100.0
+"""Largest sensor range accepted: memory for the beam model and ray casting grows with it."""
+
+
 @dataclass(frozen=True)
 class RobotConfig:
     """The robot body and its motion limits."""
@@ -103,6 +107,10 @@ class SensorConfig:
             )
         if self.fov_rad > 2 * math.pi:
             raise InputError(f"SensorConfig.fov_rad must be <= 2*pi, got {self.fov_rad!r}")
+        if self.max_range_m > MAX_RANGE_M:  # the beam model's tables grow with the range
+            raise InputError(
+                f"SensorConfig.max_range_m must be <= {MAX_RANGE_M:g} m, got {self.max_range_m!r}"
+            )
 
 
 @dataclass(frozen=True)

@@ -260,24 +260,67 @@ class RunWriter:
         self.close()
 
 
+MAX_NAME_BYTES = 200
+"""Longest run name: ``NAME.mcap.partial`` must fit the usual 255-byte file name limit."""
+
+
+def missing_folders(out_dir: Path) -> list[Path]:
+    """``out_dir`` and its ancestors that do not exist yet, deepest first (what a run would
+    create, and what a failed run removes again if it left them empty)."""
+    out_dir = Path(out_dir).absolute()
+    return [p for p in (out_dir, *out_dir.parents) if not p.exists()]
+
+
+def remove_empty(folders: list[Path]) -> None:
+    """Remove each folder (deepest first) that is empty; keep any that holds something."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+
+
 def prepare_output(
     out_dir: Path, name: str, rrd: bool, *, overwrite: bool
 ) -> tuple[Path, Path | None]:
     """Check and make the output folder; returns (NAME.mcap, NAME.rrd or None).
 
     A folder that already holds ``NAME.mcap`` or ``NAME.rrd`` holds a run: InputError unless
-    ``overwrite``, which removes both (so no stale ``.rrd`` remains beside a new log).
+    ``overwrite``, which removes both (so no stale ``.rrd`` remains beside a new log). A bad
+    name, a file where the folder should be, or a folder that cannot be made or written to
+    is an InputError too, raised before anything is created.
     """
     out_dir = Path(out_dir)
-    if not name or "/" in name or name.startswith("."):
+    if not name or "/" in name or name.startswith(".") or "\0" in name:
         raise InputError(f"run name {name!r} must be a plain file name")
+    if len(name.encode()) > MAX_NAME_BYTES:
+        raise InputError(
+            f"run name is {len(name.encode())} bytes long; use at most {MAX_NAME_BYTES} "
+            "(file names are limited to 255 bytes)"
+        )
+    for folder in (out_dir, *out_dir.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise InputError(f"output folder {out_dir}: {folder} is a file; choose a folder")
+            break
     mcap_path = out_dir / f"{name}.mcap"
     existing = [p for p in (mcap_path, out_dir / f"{name}.rrd") if p.exists()]
     if existing and not overwrite:
         raise InputError(
             f"{existing[0]} already exists; choose another output directory or pass --overwrite"
         )
-    out_dir.mkdir(parents=True, exist_ok=True)
+    created = missing_folders(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f".{name}.probe"
+        probe.touch()
+        probe.unlink()
+    except OSError as exc:
+        remove_empty(created)
+        raise InputError(
+            f"cannot write into the output folder {out_dir} ({exc.strerror or exc}); "
+            "choose another folder"
+        ) from None
     for p in existing:
         p.unlink()
     return mcap_path, (out_dir / f"{name}.rrd" if rrd else None)

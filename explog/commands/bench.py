@@ -87,6 +87,23 @@ def _sweep_section() -> None:
     print(format_sweep_scaling(sweep_scaling()))
 
 
+def _reliability_section() -> None:
+    from explog.benchmarks.reliability import (
+        format_campaign,
+        run_bad_inputs,
+        run_damage,
+        run_kills,
+    )
+
+    print(format_campaign(run_damage(), run_kills(), run_bad_inputs()))
+
+
+def _plan_size_section() -> None:
+    from explog.benchmarks.reliability import plan_size_bench
+
+    print(plan_size_bench())
+
+
 SECTIONS: list[BenchSection] = [
     BenchSection(
         "metrics",
@@ -113,6 +130,17 @@ SECTIONS: list[BenchSection] = [
         "sweep",
         "a small sweep's throughput with 1 and 2 workers, process pool and local Ray",
         _sweep_section,
+    ),
+    BenchSection(
+        "reliability",
+        "damaged and crafted copies of a reference log through info/verify/replay, kills of "
+        "real runs (parent, child, both, group, paused child), every bad-input class",
+        _reliability_section,
+    ),
+    BenchSection(
+        "plan-size",
+        "loading + rasterising a plan of 2000 to 20000 vertices: time per vertex stays flat",
+        _plan_size_section,
     ),
 ]
 

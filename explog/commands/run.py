@@ -88,45 +88,77 @@ def run_experiment(
     ``provenance`` (the hashes of :func:`explog.provenance.run_provenance`, computed here if
     None) goes into the log.
     """
-    import dataclasses
-
     from explog.provenance import run_provenance
     from explog.signals import stop_on_signals
-    from explorer.rollout import rollout
     from explorer.world.floorplan import load_plan
     from recorder import BackgroundRunWriter, RunWriter
+    from recorder.writer import missing_folders, remove_empty
 
-    with stop_on_signals() as stop:
-        plan = load_plan(config.env_path)
-        predictor = load_predictor(config)
-        if provenance is None:
-            provenance = run_provenance(config)
-        writer: RunWriter | BackgroundRunWriter
-        if live is not None:
-            writer = RunWriter(out_dir, name=name, rrd=True, overwrite=overwrite, live=live)
-        else:
-            writer_type = BackgroundRunWriter if background else RunWriter
-            writer = writer_type(out_dir, name=name, rrd=rrd, overwrite=overwrite)
-        summary: RunSummary | None = None
-        logging_s = 0.0
-        bar = _progress(config, progress)
-        try:
-            for record in rollout(config, plan=plan, predictor=predictor, should_stop=stop):
-                if isinstance(record, RunStart):
-                    record = dataclasses.replace(record, provenance=dict(provenance))
-                t0 = time.perf_counter()
-                writer.write(record)
-                logging_s += time.perf_counter() - t0
-                if bar is not None:
-                    bar.update(record)
-                if isinstance(record, RunSummary):
-                    summary = record
-        finally:
-            stop.hard_stop = False  # a further signal must not cut the close in half
+    created = missing_folders(out_dir)
+    try:
+        with stop_on_signals() as stop:
+            plan = load_plan(config.env_path)
+            predictor = load_predictor(config)
+            if provenance is None:
+                provenance = run_provenance(config)
+            writer: RunWriter | BackgroundRunWriter
+            if live is not None:
+                writer = RunWriter(out_dir, name=name, rrd=True, overwrite=overwrite, live=live)
+            else:
+                writer_type = BackgroundRunWriter if background else RunWriter
+                writer = writer_type(out_dir, name=name, rrd=rrd, overwrite=overwrite)
+            return _explore(
+                config,
+                writer,
+                plan,
+                predictor,
+                stop,
+                progress=progress,
+                rrd=rrd,
+                provenance=provenance,
+            )
+    except BaseException:
+        remove_empty(created)  # a run that failed before writing anything leaves no folder
+        raise
+
+
+def _explore(  # type: ignore[no-untyped-def]
+    config: RunConfig,
+    writer,
+    plan,
+    predictor,
+    stop,
+    *,
+    progress: bool,
+    rrd: bool,
+    provenance: Mapping[str, str],
+) -> RunResult:
+    """The rollout loop, writing every record; the writer is closed whatever happens."""
+    import dataclasses
+
+    from explorer.rollout import rollout
+
+    summary: RunSummary | None = None
+    logging_s = 0.0
+    bar = _progress(config, progress)
+    try:
+        for record in rollout(config, plan=plan, predictor=predictor, should_stop=stop):
+            if isinstance(record, RunStart):
+                record = dataclasses.replace(record, provenance=dict(provenance))
+            t0 = time.perf_counter()
+            writer.write(record)
+            logging_s += time.perf_counter() - t0
             if bar is not None:
-                bar.close()
-            writer.close()
-    assert summary is not None
+                bar.update(record)
+            if isinstance(record, RunSummary):
+                summary = record
+    finally:
+        stop.hard_stop = False  # a further signal must not cut the close in half
+        if bar is not None:
+            bar.close()
+        writer.close()
+    if summary is None:
+        raise RuntimeError("the rollout ended without its summary")
     return RunResult(summary, writer.mcap_path, writer.rrd_path if rrd else None, logging_s)
 
 
@@ -210,6 +242,14 @@ def run_command(ctx: typer.Context) -> None:
             progress=args.progress,
             live=live,
         )
+    except MemoryError:
+        raise InputError(
+            "the run ran out of memory; use a smaller plan, a coarser --mapping.resolution-m "
+            "or a shorter --sensor.max-range-m"
+        ) from None
+    except OSError as exc:  # a full disk, a folder removed under the run, ...
+        where = f" ({exc.filename})" if exc.filename else ""
+        raise InputError(f"cannot write the log: {exc.strerror or exc}{where}") from None
     except Interrupted:  # a second signal: the log was still closed, as interrupted
         print(f"explog: interrupted; {out / (name + '.mcap')} closed", file=sys.stderr)
         raise typer.Exit(code=130) from None

@@ -89,10 +89,14 @@ def resolve_device(device: str) -> str:
     """``auto`` -> ``cuda`` when a GPU is present, else ``cpu``; other names pass through."""
     if device == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
-    if device not in ("cpu", "cuda"):
-        from explorer.errors import InputError
+    from explorer.errors import InputError
 
+    if device not in ("cpu", "cuda"):
         raise InputError(f"device must be cpu, cuda or auto, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise InputError(
+            "device cuda was asked for, but this torch has no CUDA device; use cpu or auto"
+        )
     return device
 
 

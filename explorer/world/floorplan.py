@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,6 +23,10 @@ from explorer.world.gridmap import GridPlan, is_grid_document, load_ros_map, par
 
 REQUIRED_KEYS = ("verts", "id", "room_category", "room_num", "bbox")
 """Top-level keys of a HouseExpo plan, in the order the dataset writes them."""
+
+MAX_COORDINATE_M = 1e5
+"""Largest coordinate a plan may use (metres): far beyond any building, and it keeps every
+product of two coordinates (areas, orientation tests) finite."""
 
 _BBOX_TOL_M = 1e-3
 """How far a vertex may lie outside the declared bbox (HouseExpo bboxes are exact)."""
@@ -74,6 +78,11 @@ def _number(value: Any, what: str, source: str) -> float:
     out = float(value)
     if not math.isfinite(out):
         raise InputError(f"{source}: {what} must be finite, got {value!r}")
+    if abs(out) > MAX_COORDINATE_M:
+        raise InputError(
+            f"{source}: {what} is {value!r} m; floor plan coordinates must lie within "
+            f"+-{MAX_COORDINATE_M:g} m"
+        )
     return out
 
 
@@ -85,7 +94,11 @@ def _point(value: Any, what: str, source: str) -> tuple[float, float]:
 
 def _check_simple(verts: np.ndarray, source: str) -> None:
     """Raise unless the closed polygon is simple: no edge touches a non-adjacent edge and no
-    two consecutive edges fold back onto each other."""
+    two consecutive edges fold back onto each other.
+
+    Only edges whose bounding boxes share a cell of a uniform grid (about one cell per edge)
+    are tested against each other, so the check is linear in the vertices for outlines of
+    local detail; long edges crossing many cells fall back to testing all pairs in blocks."""
     n = len(verts)
     p = verts
     q = np.roll(verts, -1, axis=0)
@@ -112,52 +125,120 @@ def _check_simple(verts: np.ndarray, source: str) -> None:
         )
     if n <= 3:
         return
-    # All pairs of non-adjacent edges, in row chunks to bound memory for large plans.
-    idx = np.arange(n)
-    chunk = 256
-    for start in range(0, n, chunk):
-        i = idx[start : start + chunk, None]
-        j = idx[None, :]
-        pair = (j > i + 1) & ~((i == 0) & (j == n - 1))
-        ii, jj = np.nonzero(pair)
+    pairs = _candidate_pairs(p, q, 1e-12 * scale)
+    if pairs is None:
+        idx = np.arange(n)
+        chunks: Iterator[tuple[np.ndarray, np.ndarray]] = (
+            _all_pairs(idx, start, n) for start in range(0, n, 256)
+        )
+    else:
+        ii, jj = pairs[:, 0], pairs[:, 1]
+        keep = (jj > ii + 1) & ~((ii == 0) & (jj == n - 1))
+        ii, jj = ii[keep], jj[keep]
+        chunks = ((ii[s : s + 1 << 20], jj[s : s + 1 << 20]) for s in range(0, len(ii), 1 << 20))
+    for ii, jj in chunks:
         if ii.size == 0:
             continue
-        ii = ii + start
-        a, b, c, e = p[ii], q[ii], p[jj], q[jj]
-
-        def orient(o: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
-            v = (s[:, 0] - o[:, 0]) * (t[:, 1] - o[:, 1]) - (s[:, 1] - o[:, 1]) * (
-                t[:, 0] - o[:, 0]
-            )
-            v[np.abs(v) <= eps_cross] = 0.0
-            return np.sign(v)
-
-        o1, o2, o3, o4 = orient(a, b, c), orient(a, b, e), orient(c, e, a), orient(c, e, b)
-        proper = (o1 * o2 < 0) & (o3 * o4 < 0)
-
-        def on_seg(o: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
-            # t is collinear with o-s; is it inside the segment's bounding box?
-            tol = 1e-12 * scale
-            return (
-                (np.minimum(o[:, 0], s[:, 0]) - tol <= t[:, 0])
-                & (t[:, 0] <= np.maximum(o[:, 0], s[:, 0]) + tol)
-                & (np.minimum(o[:, 1], s[:, 1]) - tol <= t[:, 1])
-                & (t[:, 1] <= np.maximum(o[:, 1], s[:, 1]) + tol)
-            )
-
-        touch = (
-            ((o1 == 0) & on_seg(a, b, c))
-            | ((o2 == 0) & on_seg(a, b, e))
-            | ((o3 == 0) & on_seg(c, e, a))
-            | ((o4 == 0) & on_seg(c, e, b))
-        )
-        bad = proper | touch
+        bad = _touching(p[ii], q[ii], p[jj], q[jj], eps_cross, 1e-12 * scale)
         if np.any(bad):
-            k = int(np.argmax(bad))
+            # Report the first bad pair in edge order, as the all-pairs scan would.
+            order = np.lexsort((jj[bad], ii[bad]))
+            k = order[0]
             raise InputError(
-                f"{source}: polygon edges {ii[k]} and {jj[k]} intersect or touch; "
+                f"{source}: polygon edges {ii[bad][k]} and {jj[bad][k]} intersect or touch; "
                 "the outline must be one simple polygon (no self-intersection, no holes)"
             )
+
+
+def _all_pairs(idx: np.ndarray, start: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    i = idx[start : start + 256, None]
+    j = idx[None, :]
+    pair = (j > i + 1) & ~((i == 0) & (j == n - 1))
+    ii, jj = np.nonzero(pair)
+    return ii + start, jj
+
+
+def _touching(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, e: np.ndarray, eps_cross: float, tol: float
+) -> np.ndarray:
+    """Per pair: segment a-b properly crosses or touches segment c-e."""
+
+    def orient(o: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+        v = (s[:, 0] - o[:, 0]) * (t[:, 1] - o[:, 1]) - (s[:, 1] - o[:, 1]) * (t[:, 0] - o[:, 0])
+        v[np.abs(v) <= eps_cross] = 0.0
+        return np.sign(v)
+
+    def on_seg(o: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+        # t is collinear with o-s; is it inside the segment's bounding box?
+        return (
+            (np.minimum(o[:, 0], s[:, 0]) - tol <= t[:, 0])
+            & (t[:, 0] <= np.maximum(o[:, 0], s[:, 0]) + tol)
+            & (np.minimum(o[:, 1], s[:, 1]) - tol <= t[:, 1])
+            & (t[:, 1] <= np.maximum(o[:, 1], s[:, 1]) + tol)
+        )
+
+    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, e), orient(c, e, a), orient(c, e, b)
+    proper = (o1 * o2 < 0) & (o3 * o4 < 0)
+    touch = (
+        ((o1 == 0) & on_seg(a, b, c))
+        | ((o2 == 0) & on_seg(a, b, e))
+        | ((o3 == 0) & on_seg(c, e, a))
+        | ((o4 == 0) & on_seg(c, e, b))
+    )
+    return proper | touch
+
+
+def _candidate_pairs(p: np.ndarray, q: np.ndarray, tol: float) -> np.ndarray | None:
+    """(M, 2) int64 edge pairs (i < j) whose bounding boxes share a cell of a uniform grid:
+    every pair that can touch. Cells of twice the median edge length first (an outline then
+    puts O(1) edges in a cell), else of extent / sqrt(n); None when long edges would cover
+    too many cells either way (the caller then tests all pairs)."""
+    lo = np.minimum(p, q) - tol
+    hi = np.maximum(p, q) + tol
+    origin = lo.min(axis=0)
+    extent = float(np.max(hi.max(axis=0) - origin))
+    median = float(np.median(np.max(hi - lo, axis=1)))
+    for h in (2 * median, extent / max(1, int(math.sqrt(len(p))))):
+        if h > 0 and extent / h < 1 << 30:
+            pairs = _pairs_in_cells(lo, hi, origin, h, int(extent / h) + 2)
+            if pairs is not None:
+                return pairs
+    return None
+
+
+def _pairs_in_cells(
+    lo: np.ndarray, hi: np.ndarray, origin: np.ndarray, h: float, side: int
+) -> np.ndarray | None:
+    n = len(lo)
+    i0 = np.floor((lo - origin) / h).astype(np.int64)
+    i1 = np.floor((hi - origin) / h).astype(np.int64)
+    span = i1 - i0 + 1  # cells covered along x and y
+    covered = span[:, 0] * span[:, 1]
+    total = int(covered.sum())
+    if total > 64 * n + 4096:
+        return None
+    edge = np.repeat(np.arange(n), covered)
+    local = np.arange(total) - np.repeat(np.cumsum(covered) - covered, covered)
+    sx = np.repeat(span[:, 0], covered)
+    cx = np.repeat(i0[:, 0], covered) + local % sx
+    cy = np.repeat(i0[:, 1], covered) + local // sx
+    cell = cy * (side + 2) + cx
+    order = np.lexsort((edge, cell))
+    cell, edge = cell[order], edge[order]
+    starts = np.flatnonzero(np.r_[True, np.diff(cell) != 0])
+    sizes = np.diff(np.r_[starts, len(cell)])
+    pairs = []
+    for size in np.unique(sizes[sizes >= 2]):
+        # Every group of this size at once: (groups, size) edge ids, then all index pairs.
+        group_starts = starts[sizes == size]
+        members = edge[group_starts[:, None] + np.arange(size)[None, :]]
+        a, b = np.triu_indices(int(size), 1)
+        pairs.append(np.stack([members[:, a].ravel(), members[:, b].ravel()], axis=1))
+    if not pairs:
+        return np.zeros((0, 2), np.int64)
+    both = np.concatenate(pairs)
+    key = np.unique(both[:, 0] * n + both[:, 1])
+    return np.stack([key // n, key % n], axis=1)
 
 
 def parse_plan(text: str, *, source: str = "<string>") -> Plan:

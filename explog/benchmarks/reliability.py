@@ -1,0 +1,442 @@
+"""The reliability campaign (``explog bench --only reliability``): damaged logs, kills, bad input.
+
+Three parts, each with fixed seeded counts, printing outcome counts:
+
+- **damaged copies** of a reference log (truncations, a flipped byte in every region, zeroed
+  4 KiB blocks, appended garbage, junk files, crafted inconsistent logs) through ``info``,
+  ``verify`` and ``replay`` in-process. Outcomes per command: exit 0 / 1 / 2, *traceback* (an
+  exception other than the CLI's exit), *hang* (no answer in 120 s) and *wrong*: a read that
+  was accepted but is not the truth (not an exact prefix of the reference's steps, called
+  complete when it is not, or any crafted log accepted);
+- **kills** of real ``explog run`` processes (env1, I_m) at random moments: the parent, the
+  recorder child, both, the process group, and a paused child whose parent is then killed.
+  Steps lost = steps the run had handed to its writer (from its progress bar) minus steps in
+  the log; the rule allows one (the step in flight);
+- **bad input**: each class of the issue's list, counted as clean when it ends with exit 2,
+  one stderr line, no traceback, nothing under the final name and no folder left behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+REFERENCE = ROOT / "datasets" / "reference_logs" / "env1_I_m_s0.mcap"
+ENV1 = ROOT / "datasets" / "environments" / "env1.json"
+COMMANDS = ("info", "verify", "replay")
+HANG_S = 120
+
+
+class _Hang(Exception):
+    pass
+
+
+@dataclass
+class DamageCounts:
+    copies: Counter[str] = field(default_factory=Counter)  # class -> copies
+    outcomes: dict[str, Counter[str]] = field(default_factory=dict)  # class -> outcome -> n
+
+    def add(self, cls: str, outcome: str) -> None:
+        self.outcomes.setdefault(cls, Counter())[outcome] += 1
+
+
+def _step_key(step) -> bytes:  # type: ignore[no-untyped-def]
+    from recorder import codec
+
+    parts = [codec.encode_step(step).SerializeToString(deterministic=True)]
+    parts += [np.ascontiguousarray(step.log_odds).tobytes(), step.observed.tobytes()]
+    if step.prediction is not None:
+        parts += [step.prediction.mean.tobytes(), step.prediction.variance.tobytes()]
+    return b"".join(parts)
+
+
+def _judge_read(path: Path, truth_keys: list[bytes], truth_status: str, crafted: bool) -> str:
+    """ "refused", "exact", "prefix" (truncated, said so) or "wrong"."""
+    from explorer.errors import InputError
+    from recorder import read_log
+
+    try:
+        log = read_log(path)
+    except (InputError, FileNotFoundError):
+        return "refused"
+    if crafted:
+        return "wrong"
+    keys = [_step_key(s) for s in log.steps]
+    if keys != truth_keys[: len(keys)]:
+        return "wrong"
+    if log.complete:
+        return "exact" if len(keys) == len(truth_keys) and log.status == truth_status else "wrong"
+    return "prefix" if log.truncated or log.summary is None else "wrong"
+
+
+def _invoke(args: list[str]) -> str:
+    """Run one CLI command in-process: "exit N", "traceback" or "hang"."""
+    from typer.testing import CliRunner
+
+    from explog.cli import app
+
+    def alarm(signum: int, frame: FrameType | None) -> None:
+        raise _Hang
+
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(HANG_S)
+    try:
+        result = CliRunner().invoke(app, args)
+    except _Hang:
+        return "hang"
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    if isinstance(result.exception, _Hang):
+        return "hang"
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        return "traceback"
+    return f"exit {result.exit_code}"
+
+
+def damaged_copies(
+    reference: Path, work: Path, *, seed: int = 10, scale: int = 1
+) -> Iterator[tuple[str, Path, bool]]:
+    """(class, file, crafted) for every damaged copy, written under ``work``."""
+    from recorder import damage
+
+    rng = np.random.default_rng(seed)
+    data = reference.read_bytes()
+    classes = [
+        ("truncation", damage.truncations(data, rng, 30 * scale)),
+        ("byte flip", damage.byte_flips(data, rng, 8 * scale)),
+        ("zeroed 4 KiB block", damage.zeroed_blocks(data, rng, 30 * scale)),
+        ("appended garbage", damage.appended_garbage(data, rng, 8 * scale)),
+        ("junk file", damage.junk_files(rng, 12 * scale)),
+    ]
+    k = 0
+    for cls, copies in classes:
+        for _name, content in copies:
+            path = work / f"copy{k}.mcap"
+            path.write_bytes(content)
+            k += 1
+            yield cls, path, False
+    for _name, path in damage.crafted(reference, work / "crafted"):
+        yield "crafted", path, True
+
+
+def run_damage(reference: Path = REFERENCE, *, scale: int = 1) -> DamageCounts:
+    from recorder import read_log
+
+    truth = read_log(reference)
+    truth_keys = [_step_key(s) for s in truth.steps]
+    counts = DamageCounts()
+    with tempfile.TemporaryDirectory(prefix="explog-reliability-") as tmp:
+        work = Path(tmp)
+        for cls, path, crafted in damaged_copies(reference, work, scale=scale):
+            counts.copies[cls] += 1
+            verdict = _judge_read(path, truth_keys, str(truth.status), crafted)
+            counts.add(cls, f"read {verdict}")
+            for command in COMMANDS:
+                args = [command, str(path)]
+                if command == "replay":
+                    args += ["--rrd", str(work / "out.rrd"), "--overwrite"]
+                outcome = _invoke(args)
+                if verdict == "wrong" and outcome in ("exit 0", "exit 1"):
+                    outcome = "wrong"
+                if command == "verify" and outcome == "exit 0" and verdict != "exact":
+                    outcome = "wrong"  # verify said ok on less than the whole run
+                counts.add(cls, f"{command} {outcome}")
+    return counts
+
+
+# -- kills ------------------------------------------------------------------------------------
+
+_STEP = re.compile(rb"step=(\d+)")
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(p) for p in text.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@dataclass
+class KillResult:
+    target: str
+    handed: int  # steps the run had handed to its writer when killed
+    logged: int  # steps in the log afterwards (-1: no readable log)
+    status: str
+
+
+def kill_once(target: str, delay_s: float, out: Path) -> KillResult:
+    """One real run of env1 I_m, ``target`` killed ``delay_s`` after its first step."""
+    from explorer.errors import InputError
+    from recorder import read_log
+
+    cmd = [sys.executable, "-m", "explog", "run", "--env", str(ENV1), "--method", "I_m"]
+    cmd += ["--seed", "0", "--out", str(out), "--no-rrd", "--progress"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, start_new_session=True
+    )
+    assert proc.stderr is not None
+    os.set_blocking(proc.stderr.fileno(), False)
+    err = b""
+    deadline = time.time() + 120
+
+    def pump() -> None:
+        nonlocal err
+        with contextlib.suppress(BlockingIOError, TypeError):
+            chunk = proc.stderr.read()  # type: ignore[union-attr]
+            if chunk:
+                err += chunk
+
+    while not _STEP.search(err) and proc.poll() is None and time.time() < deadline:
+        pump()
+        time.sleep(0.02)
+    end = time.time() + delay_s
+    while time.time() < end and proc.poll() is None:
+        pump()
+        time.sleep(0.02)
+    children = _children(proc.pid)
+    child = children[0] if children else None
+    if target == "paused child" and child is not None:
+        os.kill(child, signal.SIGSTOP)
+        time.sleep(0.5)
+    pump()
+    steps = [int(m) for m in _STEP.findall(err)]
+    handed = (max(steps) + 1) if steps else 0
+    if target in ("parent", "paused child"):
+        proc.kill()
+    elif target == "group":
+        os.killpg(proc.pid, signal.SIGKILL)
+    elif target == "child" and child is not None:
+        os.kill(child, signal.SIGKILL)
+    elif target == "both":
+        if child is not None:
+            os.kill(child, signal.SIGKILL)
+        proc.kill()
+    if target == "paused child" and child is not None:
+        time.sleep(0.2)
+        os.kill(child, signal.SIGCONT)
+    try:
+        proc.wait(timeout=180)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return KillResult(target, handed, -1, "hang")
+    if child is not None:
+        wait_end = time.time() + 60
+        while _alive(child) and time.time() < wait_end:
+            time.sleep(0.05)
+    final, partial = out / "run.mcap", out / "run.mcap.partial"
+    try:
+        log = read_log(final if final.exists() else partial)
+    except (InputError, FileNotFoundError):
+        return KillResult(target, handed, -1, "unreadable")
+    return KillResult(target, handed, len(log.steps), str(log.status))
+
+
+KILL_TARGETS = ("parent", "child", "both", "group", "paused child")
+
+
+def run_kills(per_target: int = 6, *, seed: int = 10) -> list[KillResult]:
+    rng = np.random.default_rng(seed)
+    results = []
+    with tempfile.TemporaryDirectory(prefix="explog-kills-") as tmp:
+        for k in range(per_target):
+            for target in KILL_TARGETS:
+                out = Path(tmp) / f"{target.replace(' ', '_')}{k}"
+                delay = float(rng.uniform(0.0, 4.0))
+                results.append(kill_once(target, delay, out))
+                shutil.rmtree(out, ignore_errors=True)
+    return results
+
+
+# -- bad input ----------------------------------------------------------------------------------
+
+
+def bad_inputs(work: Path) -> list[tuple[str, list[str], Path]]:
+    """(class, explog arguments, the folder that must not be left behind)."""
+    afile = work / "a_file"
+    afile.write_text("x")
+    locked = Path("/proc/explog-unwritable")  # nothing can be made there, not even by root
+    huge = work / "huge.json"
+    huge.write_text(
+        '{"verts": [[0, 0], [1e300, 0], [1e300, 1e300], [0, 1e300]], "id": "huge", '
+        '"room_category": {}, "room_num": 0, "bbox": {"min": [0, 0], "max": [1e300, 1e300]}}'
+    )
+    base = ["run", "--env", str(ENV1), "--no-rrd", "--no-progress"]
+    return [
+        ("--out an existing file", [*base, "--out", str(afile)], afile),
+        ("--out FILE/sub", [*base, "--out", str(afile / "sub")], afile / "sub"),
+        ("unwritable --out", [*base, "--out", str(locked / "run")], locked / "run"),
+        (
+            "300-character --name",
+            [*base, "--out", str(work / "n"), "--name", "n" * 300],
+            work / "n",
+        ),
+        (
+            "--device cuda without CUDA",
+            [*base, "--out", str(work / "c"), "--method", "PI_m", "--prediction.device", "cuda"],
+            work / "c",
+        ),
+        (
+            "--max-range-m 1e9",
+            [*base, "--out", str(work / "r"), "--sensor.max-range-m", "1e9"],
+            work / "r",
+        ),
+        (
+            "plan with 1e300 coordinates",
+            [*base[:1], "--env", str(huge), "--out", str(work / "h")],
+            work / "h",
+        ),
+        ("--seed abc", [*base, "--out", str(work / "s"), "--seed", "abc"], work / "s"),
+    ]
+
+
+def run_bad_inputs() -> list[tuple[str, bool, str]]:
+    """(class, clean, first stderr line) per bad input."""
+    out = []
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    with tempfile.TemporaryDirectory(prefix="explog-bad-") as tmp:
+        work = Path(tmp)
+        for cls, args, folder in bad_inputs(work):
+            done = subprocess.run(
+                [sys.executable, "-m", "explog", *args],
+                capture_output=True,
+                text=True,
+                timeout=300,
+                env=env,
+            )
+            lines = done.stderr.strip().splitlines()
+            left = folder.is_dir() and not any(folder.iterdir()) or (folder / "run.mcap").exists()
+            if cls == "--out an existing file":
+                left = not folder.is_file()
+            clean = done.returncode == 2 and len(lines) == 1 and "Traceback" not in done.stderr
+            out.append((cls, clean and not left, lines[0] if lines else f"exit {done.returncode}"))
+    return out
+
+
+def format_campaign(
+    damage: DamageCounts, kills: list[KillResult], bad: list[tuple[str, bool, str]]
+) -> str:
+    lines = [f"damaged copies of {REFERENCE.name} ({sum(damage.copies.values())} copies)"]
+    for cls, n in damage.copies.items():
+        outcome = damage.outcomes[cls]
+        parts = ", ".join(f"{k} {v}" for k, v in sorted(outcome.items()))
+        lines.append(f"  {cls:<20} {n:>4}  {parts}")
+    bad_total: Counter[str] = Counter()
+    for outcome in damage.outcomes.values():
+        for k, v in outcome.items():
+            for word in ("traceback", "hang", "wrong"):
+                if word in k:
+                    bad_total[word] += v
+    lines.append(
+        f"  totals: tracebacks {bad_total['traceback']}, hangs {bad_total['hang']}, "
+        f"silently wrong reads {bad_total['wrong']}"
+    )
+    lost = [r.handed - r.logged for r in kills if r.logged >= 0 and r.target != "child"]
+    by_target = Counter(r.target for r in kills)
+    unreadable = sum(r.logged < 0 for r in kills)
+    finished_by_parent = sum(r.target == "child" and r.status == "finished" for r in kills)
+    lines.append(
+        f"kills of real runs (env1 I_m): {len(kills)} "
+        f"({', '.join(f'{t} {n}' for t, n in by_target.items())}); unreadable logs {unreadable}; "
+        f"steps lost at most {max(lost, default=0)} (allowed: 1, the step in flight); "
+        f"child-only kills finished by the parent {finished_by_parent}/{by_target['child']}"
+    )
+    for r in kills:
+        lines.append(f"  {r.target:<13} handed {r.handed:>3}  logged {r.logged:>3}  {r.status}")
+    clean = sum(ok for _c, ok, _l in bad)
+    lines.append(f"bad inputs: {clean}/{len(bad)} clean (exit 2, one line, nothing left)")
+    for cls, ok, line in bad:
+        lines.append(f"  {'ok ' if ok else 'BAD'} {cls:<30} {line[:100]}")
+    return "\n".join(lines)
+
+
+# -- plan size ----------------------------------------------------------------------------------
+
+
+def star_plan(n: int) -> str:
+    """A simple polygon of ``n`` vertices (a wavy circle of radius 4 m) as HouseExpo JSON."""
+    import json
+    import math
+
+    verts = []
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        r = 4.0 + 0.3 * math.sin(12 * a)
+        verts.append([round(5 + r * math.cos(a), 6), round(5 + r * math.sin(a), 6)])
+    xs, ys = [v[0] for v in verts], [v[1] for v in verts]
+    plan = {
+        "verts": verts,
+        "id": f"star{n}",
+        "room_category": {},
+        "room_num": 1,
+        "bbox": {"min": [min(xs), min(ys)], "max": [max(xs), max(ys)]},
+    }
+    return json.dumps(plan)
+
+
+def plan_size_bench(sizes: tuple[int, ...] = (2000, 5000, 20000)) -> str:
+    """Wall time to parse + validate and to rasterise plans of growing vertex count."""
+    from explorer.config import MappingConfig
+    from explorer.world.floorplan import parse_plan
+    from explorer.world.raster import rasterize
+
+    mapping = MappingConfig()
+    rasterize(parse_plan(star_plan(100)))  # compile the raster kernels before timing
+    lines = ["vertices  parse+validate s  rasterise s  (ms per 1000 vertices, total)"]
+    for n in sizes:
+        text = star_plan(n)
+        t0 = time.perf_counter()
+        plan = parse_plan(text, source=f"star{n}")
+        t1 = time.perf_counter()
+        rasterize(plan, resolution_m=mapping.resolution_m, margin_m=mapping.margin_m)
+        t2 = time.perf_counter()
+        per = 1e6 * (t2 - t0) / n
+        lines.append(f"{n:>8}  {t1 - t0:>16.3f}  {t2 - t1:>11.3f}  ({per:.1f})")
+    lines.append(
+        f"first decision step of an I_m run on the {sizes[-1]}-vertex plan: "
+        f"{first_step_s(star_plan(sizes[-1])):.1f} s (load, world, first scans, step)"
+    )
+    return "\n".join(lines)
+
+
+def first_step_s(plan_text: str) -> float:
+    """Wall time from loading the plan to the first decision step of an I_m run."""
+    from explorer.config import RunConfig
+    from explorer.records import StepRecord
+    from explorer.rollout import rollout
+    from explorer.world.floorplan import parse_plan
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "plan.json"
+        path.write_text(plan_text)
+        t0 = time.perf_counter()
+        plan = parse_plan(plan_text, source=str(path))
+        for record in rollout(RunConfig(env_path=str(path), method="I_m"), plan=plan):
+            if isinstance(record, StepRecord):
+                break
+        return time.perf_counter() - t0
