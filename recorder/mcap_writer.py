@@ -46,12 +46,26 @@ def _schema_data(full_name: str) -> bytes:
 
 
 class McapSink:
-    """Writes records to an open MCAP file at ``path`` (the caller names and renames it)."""
+    """Writes records to an MCAP file at ``path`` (the caller names and renames it).
+
+    The file is created by :meth:`start`, together with the run's description: a run killed
+    before its start leaves no file, rather than a header that no reader can use."""
 
     def __init__(self, path: Path, *, flush_every_steps: int = 1) -> None:
         if flush_every_steps < 1:
             raise ValueError(f"flush_every_steps must be >= 1, got {flush_every_steps}")
-        self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 (closed in close())
+        self._path = Path(path)
+        self._file: IO[bytes] | None = None
+        self._flush_every = flush_every_steps
+        self._steps_since_flush = 0
+        self._channels: dict[str, int] = {}
+        self._start: RunStart | None = None
+        self._last_ns = 0
+        self._scans: list[ScanRecord] = []
+        self._closed = False
+
+    def _open(self) -> None:
+        self._file = open(self._path, "wb")  # noqa: SIM115 (closed in close())
         self._writer = Writer(
             self._file,
             chunk_size=_NO_SIZE_CUT,
@@ -64,13 +78,6 @@ class McapSink:
             enable_data_crcs=True,
         )
         self._writer.start(profile=topics.PROFILE, library=topics.LIBRARY)
-        self._flush_every = flush_every_steps
-        self._steps_since_flush = 0
-        self._channels: dict[str, int] = {}
-        self._start: RunStart | None = None
-        self._last_ns = 0
-        self._scans: list[ScanRecord] = []
-        self._closed = False
 
     def _register_channels(self) -> None:
         schema_ids: dict[str, int] = {}
@@ -113,6 +120,7 @@ class McapSink:
         self._put(topics.TF, data, ns, step)
 
     def start(self, start: RunStart) -> None:
+        self._open()
         self._start = start
         # The description and provenance go into attachments, whose CRC the reader checks;
         # create/log time 0 keeps their bytes free of wall-clock values.
@@ -195,6 +203,8 @@ class McapSink:
 
     def flush(self) -> None:
         """End the chunk in progress and hand everything to the OS (no fsync)."""
+        if self._file is None:
+            return
         self._writer.flush()
         self._steps_since_flush = 0
 
@@ -203,6 +213,8 @@ class McapSink:
         if self._closed:
             return
         self._closed = True
+        if self._file is None:
+            return  # never started: no file
         try:
             self._write_scans()
             self._writer.finish()

@@ -156,3 +156,13 @@ def test_stuck_child_is_replaced_by_the_parent(tmp_path: Path) -> None:
     assert err.count("recorder process stopped") == 1
     log = read_log(tmp_path / "run.mcap")
     assert log.status == "finished" and len(log.steps) == N_STEPS
+
+
+def test_no_file_exists_before_the_run_starts(tmp_path: Path) -> None:
+    # Defect 1's 40-byte .partial: a writer killed before the start left a bare header.
+    from recorder import RunWriter
+
+    writer = RunWriter(tmp_path, rrd=False)
+    assert not list(tmp_path.glob("run.mcap*"))
+    writer.close()
+    assert not list(tmp_path.glob("run.mcap*"))

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -162,7 +161,21 @@ def run_damage(reference: Path = REFERENCE, *, scale: int = 1) -> DamageCounts:
 
 # -- kills ------------------------------------------------------------------------------------
 
-_STEP = re.compile(rb"step=(\d+)")
+PARENT = """
+import pickle, sys, time
+from explorer.records import StepRecord
+from recorder import BackgroundRunWriter
+
+records = pickle.load(open(sys.argv[1], "rb"))
+w = BackgroundRunWriter(sys.argv[2], rrd=False, ack_timeout_s=float(sys.argv[3]))
+for r in records:
+    w.write(r)
+    if isinstance(r, StepRecord):
+        print("sent", r.step, flush=True)
+        time.sleep(0.05)
+w.close()
+print("closed", flush=True)
+"""
 
 
 def _children(pid: int) -> list[int]:
@@ -183,49 +196,22 @@ def _alive(pid: int) -> bool:
 @dataclass
 class KillResult:
     target: str
-    handed: int  # steps the run had handed to its writer when killed
+    kind: str  # "writer" (recorded records, exact loss) or "run" (a real explog run)
+    handed: int  # steps handed to the writer before the kill (-1: unknown)
     logged: int  # steps in the log afterwards (-1: no readable log)
     status: str
+    prefix: bool  # the log's steps are exactly the first steps of the uninterrupted run
 
 
-def kill_once(target: str, delay_s: float, out: Path) -> KillResult:
-    """One real run of env1 I_m, ``target`` killed ``delay_s`` after its first step."""
-    from explorer.errors import InputError
-    from recorder import read_log
+def _kill(proc: subprocess.Popen, target: str, child: int | None) -> None:  # type: ignore[type-arg]
+    with contextlib.suppress(ProcessLookupError):  # it may have ended on its own already
+        _kill_now(proc, target, child)
 
-    cmd = [sys.executable, "-m", "explog", "run", "--env", str(ENV1), "--method", "I_m"]
-    cmd += ["--seed", "0", "--out", str(out), "--no-rrd", "--progress"]
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, start_new_session=True
-    )
-    assert proc.stderr is not None
-    os.set_blocking(proc.stderr.fileno(), False)
-    err = b""
-    deadline = time.time() + 120
 
-    def pump() -> None:
-        nonlocal err
-        with contextlib.suppress(BlockingIOError, TypeError):
-            chunk = proc.stderr.read()  # type: ignore[union-attr]
-            if chunk:
-                err += chunk
-
-    while not _STEP.search(err) and proc.poll() is None and time.time() < deadline:
-        pump()
-        time.sleep(0.02)
-    end = time.time() + delay_s
-    while time.time() < end and proc.poll() is None:
-        pump()
-        time.sleep(0.02)
-    children = _children(proc.pid)
-    child = children[0] if children else None
+def _kill_now(proc: subprocess.Popen, target: str, child: int | None) -> None:  # type: ignore[type-arg]
     if target == "paused child" and child is not None:
         os.kill(child, signal.SIGSTOP)
         time.sleep(0.5)
-    pump()
-    steps = [int(m) for m in _STEP.findall(err)]
-    handed = (max(steps) + 1) if steps else 0
     if target in ("parent", "paused child"):
         proc.kill()
     elif target == "group":
@@ -239,36 +225,103 @@ def kill_once(target: str, delay_s: float, out: Path) -> KillResult:
     if target == "paused child" and child is not None:
         time.sleep(0.2)
         os.kill(child, signal.SIGCONT)
-    try:
-        proc.wait(timeout=180)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        return KillResult(target, handed, -1, "hang")
+
+
+def _outcome(out: Path, child: int | None, truth_keys: list[bytes]) -> tuple[int, str, bool]:
+    from explorer.errors import InputError
+    from recorder import read_log
+
     if child is not None:
         wait_end = time.time() + 60
         while _alive(child) and time.time() < wait_end:
             time.sleep(0.05)
     final, partial = out / "run.mcap", out / "run.mcap.partial"
+    if not final.exists() and not partial.exists():
+        return 0, "no log (killed before its start)", True
     try:
         log = read_log(final if final.exists() else partial)
     except (InputError, FileNotFoundError):
-        return KillResult(target, handed, -1, "unreadable")
-    return KillResult(target, handed, len(log.steps), str(log.status))
+        return -1, "unreadable", False
+    keys = [_step_key(s) for s in log.steps]
+    return len(keys), str(log.status), keys == truth_keys[: len(keys)]
+
+
+def kill_writer(
+    target: str, delay_s: float, out: Path, records: Path, truth_keys: list[bytes]
+) -> KillResult:
+    """A writer fed the recorded records of a real run, ``target`` killed after ``delay_s``."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", PARENT, str(records), str(out), "5"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        env=env,
+        start_new_session=True,
+        text=True,
+    )
+    end = time.time() + delay_s
+    child = None
+    while time.time() < end and proc.poll() is None:
+        children = _children(proc.pid)
+        child = children[0] if children else child
+        time.sleep(0.01)
+    children = _children(proc.pid)
+    child = children[0] if children else child
+    _kill(proc, target, child)
+    stdout, _ = proc.communicate(timeout=300)
+    sent = [int(line.split()[1]) for line in stdout.splitlines() if line.startswith("sent")]
+    logged, status, prefix = _outcome(out, child, truth_keys)
+    return KillResult(target, "writer", max(sent, default=-1) + 1, logged, status, prefix)
+
+
+def kill_run(target: str, delay_s: float, out: Path, truth_keys: list[bytes]) -> KillResult:
+    """A real ``explog run`` of env1 I_m seed 0 (the reference log's run), killed at random."""
+    cmd = [sys.executable, "-m", "explog", "run", "--env", str(ENV1), "--method", "I_m"]
+    cmd += ["--seed", "0", "--out", str(out), "--no-rrd", "--no-progress"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True
+    )
+    end = time.time() + delay_s
+    child = None
+    while time.time() < end and proc.poll() is None:
+        children = _children(proc.pid)
+        child = children[0] if children else child
+        time.sleep(0.02)
+    _kill(proc, target, child)
+    proc.wait(timeout=300)
+    logged, status, prefix = _outcome(out, child, truth_keys)
+    return KillResult(target, "run", -1, logged, status, prefix)
 
 
 KILL_TARGETS = ("parent", "child", "both", "group", "paused child")
 
 
-def run_kills(per_target: int = 6, *, seed: int = 10) -> list[KillResult]:
+def run_kills(writer_kills: int = 8, run_kills: int = 2, *, seed: int = 10) -> list[KillResult]:
+    """``writer_kills`` per target on a recorded run, ``run_kills`` per target on real runs."""
+    import pickle
+
+    from recorder import read_log
+
     rng = np.random.default_rng(seed)
+    truth = read_log(REFERENCE)
+    truth_keys = [_step_key(s) for s in truth.steps]
     results = []
     with tempfile.TemporaryDirectory(prefix="explog-kills-") as tmp:
-        for k in range(per_target):
+        records = Path(tmp) / "records.pickle"
+        with open(records, "wb") as f:
+            pickle.dump(list(truth.records()), f)
+        for k in range(writer_kills):
             for target in KILL_TARGETS:
-                out = Path(tmp) / f"{target.replace(' ', '_')}{k}"
-                delay = float(rng.uniform(0.0, 4.0))
-                results.append(kill_once(target, delay, out))
+                out = Path(tmp) / f"w_{target.replace(' ', '_')}{k}"
+                delay = float(rng.uniform(0.0, 3.0))  # start-up (~1-2 s) and ~35 steps of 50 ms
+                results.append(kill_writer(target, delay, out, records, truth_keys))
+                shutil.rmtree(out, ignore_errors=True)
+        for k in range(run_kills):
+            for target in KILL_TARGETS:
+                out = Path(tmp) / f"r_{target.replace(' ', '_')}{k}"
+                delay = float(rng.uniform(0.5, 10.0))
+                results.append(kill_run(target, delay, out, truth_keys))
                 shutil.rmtree(out, ignore_errors=True)
     return results
 
@@ -356,18 +409,30 @@ def format_campaign(
         f"  totals: tracebacks {bad_total['traceback']}, hangs {bad_total['hang']}, "
         f"silently wrong reads {bad_total['wrong']}"
     )
-    lost = [r.handed - r.logged for r in kills if r.logged >= 0 and r.target != "child"]
-    by_target = Counter(r.target for r in kills)
+    writer = [r for r in kills if r.kind == "writer"]
+    lost = [r.handed - r.logged for r in writer if r.logged >= 0]
     unreadable = sum(r.logged < 0 for r in kills)
-    finished_by_parent = sum(r.target == "child" and r.status == "finished" for r in kills)
+    not_prefix = sum(r.logged >= 0 and not r.prefix for r in kills)
+    child_only = [r for r in kills if r.target == "child"]
+    finished_by_parent = sum(r.status == "finished" for r in child_only)
     lines.append(
-        f"kills of real runs (env1 I_m): {len(kills)} "
-        f"({', '.join(f'{t} {n}' for t, n in by_target.items())}); unreadable logs {unreadable}; "
-        f"steps lost at most {max(lost, default=0)} (allowed: 1, the step in flight); "
-        f"child-only kills finished by the parent {finished_by_parent}/{by_target['child']}"
+        f"kills: {len(kills)} ({len(writer)} of a writer fed a recorded env1 I_m run, "
+        f"{len(kills) - len(writer)} of real explog runs; targets: {', '.join(KILL_TARGETS)})"
     )
-    for r in kills:
-        lines.append(f"  {r.target:<13} handed {r.handed:>3}  logged {r.logged:>3}  {r.status}")
+    lines.append(
+        f"  unreadable logs {unreadable}; logs not an exact prefix of the uninterrupted run "
+        f"{not_prefix}; steps lost at most {max(lost, default=0)} (allowed 1: the step in "
+        f"flight; measured on the writer kills); child-only kills finished by the parent "
+        f"{finished_by_parent}/{len(child_only)}"
+    )
+    for target in KILL_TARGETS:
+        mine = [r for r in kills if r.target == target]
+        losses = [r.handed - r.logged for r in mine if r.kind == "writer" and r.logged >= 0]
+        statuses = Counter(r.status for r in mine)
+        lines.append(
+            f"  {target:<13} {len(mine):>3} kills, lost per writer kill "
+            f"{sorted(Counter(losses).items())}, statuses {dict(statuses)}"
+        )
     clean = sum(ok for _c, ok, _l in bad)
     lines.append(f"bad inputs: {clean}/{len(bad)} clean (exit 2, one line, nothing left)")
     for cls, ok, line in bad:
