@@ -173,7 +173,6 @@ def _start_from_description(path: Path, run: Mapping[str, Any]) -> RunStart:
             geometry=geometry,
             metrics=tuple(metrics),
             record_schema_version=version,
-            provenance=json.loads(meta.get("provenance", "{}")),
         )
         return replace(start, inputs={str(k): str(v) for k, v in inputs.items()})
     except (KeyError, TypeError, ValueError) as exc:
