@@ -67,3 +67,37 @@ def test_walls_stop_the_robot_body() -> None:
     assert 4.0 - 0.2 - 0.01 <= x <= 4.0 - 0.2 + 0.02
     w.advance(0.0, 0.0, 1.0, math.pi / 2)
     assert w.pose.yaw_rad == pytest.approx(math.pi / 2)
+
+
+def test_direct_segment_queries_match_pymunk_api_bit_for_bit() -> None:
+    """The cffi fast path of World.scan returns exactly what Space.segment_query_first gives."""
+    from explorer.world.floorplan import load_plan
+
+    plan = load_plan("datasets/environments/env3.json")
+    rng = np.random.default_rng(3)
+    fast = World(
+        plan.segments(),
+        robot=RobotConfig(),
+        sensor=SensorConfig(),
+        start=Pose2D(0.0, 0.0, 0.0),
+        noise_rng=np.random.default_rng(11),
+    )
+    slow = World(
+        plan.segments(),
+        robot=RobotConfig(),
+        sensor=SensorConfig(),
+        start=Pose2D(0.0, 0.0, 0.0),
+        noise_rng=np.random.default_rng(11),
+    )
+    hit_any = 0
+    for _ in range(40):
+        x, y = rng.uniform(0.0, 18.0), rng.uniform(0.0, 20.0)
+        yaw = rng.uniform(-math.pi, math.pi)
+        for w in (fast, slow):
+            w.body.position = (x, y)
+            w.yaw_rad = yaw
+        a, b = fast.scan(direct=True), slow.scan(direct=False)
+        assert a.ranges_m.tobytes() == b.ranges_m.tobytes()
+        assert np.array_equal(a.hits, b.hits)
+        hit_any += int(a.hits.sum())
+    assert hit_any > 0

@@ -4,13 +4,15 @@ Each section is a function that measures and prints its own block; :data:`SECTIO
 in print order. To add one, write ``def _my_section() -> None`` (printing its block, numbers
 from a plain function elsewhere that tests can call) and append
 ``BenchSection("name", "one-line help", _my_section)`` to :data:`SECTIONS`.
-``--only NAME`` runs a single section.
+``--only NAME`` runs a single section. A section may take the :class:`BenchOptions`
+(``--envs``/``--methods`` subsets) as its one argument (``takes_options=True``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import typer
 
@@ -24,7 +26,16 @@ class BenchSection:
 
     name: str
     help: str
-    run: Callable[[], None]  # measures and prints the block
+    run: Callable[..., None]  # measures and prints the block
+    takes_options: bool = False  # run(options) instead of run()
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    """Subsets for the sections that loop over plans and methods (the study)."""
+
+    envs: tuple[str, ...] | None = None  # plan paths; None = the four evaluation plans
+    methods: tuple[str, ...] | None = None  # None = all seven
 
 
 def _metrics_section() -> None:
@@ -104,6 +115,19 @@ def _plan_size_section() -> None:
     print(plan_size_bench())
 
 
+def _study_section(options: BenchOptions) -> None:
+    from explog.benchmarks.study import STUDY_ENVS, run_study
+    from explorer.config import METHODS
+
+    envs = options.envs or STUDY_ENVS
+    methods = options.methods or METHODS
+    print(
+        f"seed 0, no --score-all, MCAP inline, no .rrd, one thread; plans {', '.join(envs)}; "
+        f"methods {', '.join(methods)}"
+    )
+    print(run_study(envs, methods).format())
+
+
 SECTIONS: list[BenchSection] = [
     BenchSection(
         "metrics",
@@ -142,20 +166,38 @@ SECTIONS: list[BenchSection] = [
         "loading + rasterising a plan of 2000 to 20000 vertices: time per vertex stays flat",
         _plan_size_section,
     ),
+    BenchSection(
+        "study",
+        "each method once on each evaluation plan; the headline reproduction's estimated wall time",
+        _study_section,
+        takes_options=True,
+    ),
 ]
 
 
-def run_bench(only: str | None = None) -> list[str]:
+def run_bench(only: str | None = None, options: BenchOptions | None = None) -> list[str]:
     """Run every section (or only the named one) and return the names run."""
+    from explorer.config import METHODS
+
+    options = options or BenchOptions()
     names = [section.name for section in SECTIONS]
     if only is not None and only not in names:
         raise InputError(f"unknown bench section {only!r}; choose one of {', '.join(names)}")
+    for method in options.methods or ():
+        if method not in METHODS:
+            raise InputError(f"unknown method {method!r} in --methods; choose from {METHODS}")
+    for env in options.envs or ():
+        if not Path(env).is_file():
+            raise InputError(f"floor plan not found in --envs: {env}")
     chosen = [s for s in SECTIONS if only is None or s.name == only]
     for k, section in enumerate(chosen):
         if k:
             print()
         print(f"== {section.name}: {section.help}")
-        section.run()
+        if section.takes_options:
+            section.run(options)
+        else:
+            section.run()
     return [s.name for s in chosen]
 
 
@@ -165,6 +207,16 @@ def bench(
     only: str | None = typer.Option(
         None, "--only", help="Run one section: " + ", ".join(s.name for s in SECTIONS) + "."
     ),
+    envs: str | None = typer.Option(
+        None, "--envs", help="Comma-separated plan paths for the study (default: env1..env4)."
+    ),
+    methods: str | None = typer.Option(
+        None, "--methods", help="Comma-separated methods for the study (default: all seven)."
+    ),
 ) -> None:
     """Print benchmark figures (single-threaded), one block per section."""
-    run_bench(only)
+
+    def split(text: str | None) -> tuple[str, ...] | None:
+        return tuple(t.strip() for t in text.split(",") if t.strip()) if text else None
+
+    run_bench(only, BenchOptions(envs=split(envs), methods=split(methods)))

@@ -15,6 +15,15 @@ Every step below is exact (equal to the plain forward pass up to float rounding)
 6. Only the window of cells the central area depends on is computed at each level; zero
    padding is applied only where a window reaches the image border.
 7. Frontiers are decoded in small chunks so that the working set stays in cache.
+
+Two pure rearrangements (``combined=True``, the default) make it cheaper without changing a
+bit (a test compares both settings bit for bit):
+
+- the four phase convolutions of a block are one convolution with the four phases' kernels
+  stacked as 4C output channels (each output channel is reduced over the same inputs in the
+  same order, so the values are the same; oneDNN blocks 64 output channels far better than 16);
+- the four phases are interleaved into the upsampled grid by one copy through a strided view
+  of that convolution's output, instead of four stride-2 writes.
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ class FoldedBlock:
     """A decoder block with BN folded in and its first convolution split and polyphased."""
 
     phase_kernels: torch.Tensor  # (4, C, C_up, 2, 2), phase (a, b) at index 2a + b
+    stacked_kernels: torch.Tensor  # (4C, C_up, 2, 2): the same kernels, phase-major
     skip_weight: torch.Tensor | None  # (C, C_skip, 3, 3)
     bias1: torch.Tensor  # (C,)
     weight2: torch.Tensor  # (C, C, 3, 3)
@@ -61,8 +71,10 @@ def fold_block(block: DecoderBlock) -> FoldedBlock:
     phases = [
         torch.einsum("pi,ocij,qj->ocpq", taps[a], w_up, taps[b]) for a in (0, 1) for b in (0, 1)
     ]
+    stacked = torch.stack(phases)
     return FoldedBlock(
-        phase_kernels=torch.stack(phases),
+        phase_kernels=stacked,
+        stacked_kernels=stacked.reshape(-1, *stacked.shape[2:]).contiguous(),
         skip_weight=w1[:, block.c_up :].contiguous() if block.c_skip else None,
         bias1=t1,
         weight2=block.conv2.conv.weight * s2[:, None, None, None],
@@ -102,25 +114,39 @@ def _block(
     out_lo: int,
     out_hi: int,
     size: int,
+    combined: bool = True,
 ) -> torch.Tensor:
     """Block output (after ReLU, before dropout) on [out_lo, out_hi) of a level of side size.
 
-    ``prev`` has P x F rows (pass-major), ``skip`` F rows.
+    ``prev`` has P x F rows (pass-major), ``skip`` F rows. ``combined``: see the module doc.
     """
     mid_lo, mid_hi = max(out_lo - 1, 0), min(out_hi + 1, size)
     i_lo, i_hi = mid_lo // 2, math.ceil(mid_hi / 2)
     n = i_hi - i_lo
     low = _window(prev, prev_lo, i_lo - 1, i_hi + 1, size // 2)
     # Each phase lands on its own stride-2 sub-grid of the even-aligned window [2 i_lo, 2 i_hi).
-    y = prev.new_empty((prev.shape[0], fb.bias1.shape[0], 2 * n, 2 * n))
+    c_out = fb.bias1.shape[0]
     phase_bias = None if skip is not None else fb.bias1
     low = low.contiguous()
-    for a in (0, 1):
-        for b in (0, 1):
-            # A 2x2 conv over the whole window (contiguous input, ~5% extra cells) and the
-            # phase's n x n part of it.
-            full = F.conv2d(low, fb.phase_kernels[2 * a + b], phase_bias)
-            y[:, :, a::2, b::2] = full[:, :, a : a + n, b : b + n]
+    if combined:
+        # All four phases as one conv (4C channels, phase-major), over the whole window.
+        bias4 = None if phase_bias is None else phase_bias.repeat(4)
+        full = F.conv2d(low, fb.stacked_kernels, bias4)
+        # y[., c, 2i + a, 2j + b] = full[., (2a + b) C + c, i + a, j + b]: one strided view.
+        s_b, s_c, s_h, s_w = full.stride()
+        view = full.as_strided(
+            (full.shape[0], c_out, n, 2, n, 2),
+            (s_b, s_c, s_h, 2 * c_out * s_c + s_h, s_w, c_out * s_c + s_w),
+        )
+        y = view.reshape(full.shape[0], c_out, 2 * n, 2 * n)
+    else:
+        y = prev.new_empty((prev.shape[0], c_out, 2 * n, 2 * n))
+        for a in (0, 1):
+            for b in (0, 1):
+                # A 2x2 conv over the whole window (contiguous input, ~5% extra cells) and the
+                # phase's n x n part of it.
+                full = F.conv2d(low, fb.phase_kernels[2 * a + b], phase_bias)
+                y[:, :, a::2, b::2] = full[:, :, a : a + n, b : b + n]
     if skip is not None:
         assert fb.skip_weight is not None
         s = _window(skip, 0, 2 * i_lo - 1, 2 * i_hi + 1, size)
@@ -143,10 +169,12 @@ def decode_fast(
     *,
     folded: list[FoldedBlock] | None = None,
     frontiers_per_chunk: int = 2,
+    combined: bool = True,
 ) -> torch.Tensor:
     """Sigmoid outputs ``(n_s, F, A, A)`` over the area, from encoder features of F frontiers.
 
-    keeps: per block ``(n_s, F, C_k)`` masks, as for the naive path.
+    keeps: per block ``(n_s, F, C_k)`` masks, as for the naive path. ``combined=False`` runs
+    the four phase convolutions one by one (the same bits, slower; see the module doc).
     """
     folded = folded or [fold_block(b) for b in model.decoder]
     windows = fast_windows(model)
@@ -158,7 +186,9 @@ def decode_fast(
         fs = slice(c0, min(c0 + frontiers_per_chunk, n_front))
         size = model.config.input_size // 16
         lo, hi = windows[0]
-        y = _block(folded[0], feats[4][fs], 0, skips[0][fs], lo, hi, size)  # type: ignore[index]
+        skip0 = skips[0]
+        assert skip0 is not None
+        y = _block(folded[0], feats[4][fs], 0, skip0[fs], lo, hi, size, combined)
         y = y.repeat(n_samples, 1, 1, 1)  # (n_s * f, C, h, w), pass-major
         for k in range(len(model.decoder)):
             if k:
@@ -172,6 +202,7 @@ def decode_fast(
                     windows[k][0],
                     windows[k][1],
                     size,
+                    combined,
                 )
             keep = keeps[k][:, fs].reshape(y.shape[0], -1) * scale[k]
             y = y.mul_(keep[:, :, None, None])

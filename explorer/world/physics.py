@@ -76,6 +76,7 @@ class World:
         self.space.add(self.body, shape)
         self.yaw_rad = float(start.yaw_rad)
         self._query_filter = pymunk.ShapeFilter(mask=_WALLS)
+        self._query_info = pymunk._chipmunk_cffi.ffi.new("cpSegmentQueryInfo *")
 
     @property
     def pose(self) -> Pose2D:
@@ -94,8 +95,14 @@ class World:
         self.body.velocity = (0.0, 0.0)
         self.yaw_rad = wrap_angle(self.yaw_rad + omega_radps * dt_s)
 
-    def scan(self) -> Scan:
-        """One scan from the robot centre with Gaussian range noise."""
+    def scan(self, *, direct: bool = True) -> Scan:
+        """One scan from the robot centre with Gaussian range noise.
+
+        ``direct`` calls chipmunk's segment query through pymunk's cffi handle with one
+        reused result struct, skipping the Python wrapper objects pymunk builds per beam (the
+        same C call and the same numbers: a test compares both bit for bit); ``False`` goes
+        through ``Space.segment_query_first``.
+        """
         s = self.sensor
         x, y = self.body.position
         angles = beam_angles(self.yaw_rad, s.fov_rad, s.n_beams)
@@ -103,12 +110,24 @@ class World:
             return self._raster_scan(float(x), float(y), angles)
         ranges = np.full(s.n_beams, s.max_range_m)
         hits = np.zeros(s.n_beams, bool)
-        for k, a in enumerate(angles):
-            end = (x + s.max_range_m * math.cos(a), y + s.max_range_m * math.sin(a))
-            info = self.space.segment_query_first((x, y), end, 0.0, self._query_filter)
-            if info is not None:
-                ranges[k] = info.alpha * s.max_range_m
-                hits[k] = True
+        if direct:
+            query = pymunk._chipmunk_cffi.lib.cpSpaceSegmentQueryFirst
+            null = pymunk._chipmunk_cffi.ffi.NULL
+            info = self._query_info
+            space = self.space._space
+            start = (x, y)
+            for k, a in enumerate(angles):
+                end = (x + s.max_range_m * math.cos(a), y + s.max_range_m * math.sin(a))
+                if query(space, start, end, 0.0, self._query_filter, info) != null:
+                    ranges[k] = info.alpha * s.max_range_m
+                    hits[k] = True
+        else:
+            for k, a in enumerate(angles):
+                end = (x + s.max_range_m * math.cos(a), y + s.max_range_m * math.sin(a))
+                found = self.space.segment_query_first((x, y), end, 0.0, self._query_filter)
+                if found is not None:
+                    ranges[k] = found.alpha * s.max_range_m
+                    hits[k] = True
         # Noise is drawn for every beam so the stream does not depend on what was hit.
         noise = self._noise_rng.normal(0.0, s.range_noise_std_m, s.n_beams)
         noisy = np.clip(ranges + noise, 0.0, s.max_range_m)

@@ -1,0 +1,252 @@
+"""The study benchmark behind ``explog bench --only study``: what a reproduction costs.
+
+:func:`run_study` runs each method once on each evaluation plan (seed 0, no ``--score-all``,
+MCAP written inline to a temporary folder, no Rerun recording, one compute thread) and
+measures, per run: wall time, the median wall time of a decision step, simulated seconds per
+wall second, the network's share of the wall time and, where the predictor caches, its hit rate.
+
+A *decision step* is one cycle of the rollout: deciding (frontiers, network, layers, viewpoints,
+metrics, path: the rollout's ``step_s``) and then driving, scanning and mapping until the next
+decision, logging included; its wall time is measured from one StepRecord to the next (the last
+one to the end of the run), so the steps add up to the run. This is the issue's "22.0 s for 83
+steps" measure. The median of ``step_s`` alone (the decision's compute) is printed beside it.
+
+The headline reproduction is 4 plans x 7 methods x 10 seeds, all with ``--score-all``. With
+``--score-all`` every decision step scores every metric, so every method pays the network. Per
+plan, one calibration run (PI_m with ``--score-all``, seed 0) gives the mean wall time of such a
+step; a method's ``--score-all`` run is then estimated as its own run's wall time outside the
+decision steps (simulation, mapping, logging) plus its number of steps times that mean. The
+reproduction's estimate is the sum over plans and methods, times 10 seeds, over 2 workers
+(one run per core; seed 0 stands for the other seeds).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from explorer.config import METHODS, PREDICTION_METHODS, RunConfig
+from explorer.records import RunSummary, StepRecord
+
+STUDY_ENVS = tuple(f"datasets/environments/env{k}.json" for k in (1, 2, 3, 4))
+HEADLINE_SEEDS = 10
+HEADLINE_WORKERS = 2
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """One run of the study."""
+
+    env: str  # plan stem, e.g. env3
+    method: str
+    score_all: bool
+    wall_s: float  # rollout + inline MCAP logging
+    sim_s: float
+    steps: int
+    step_s: list[float]  # per decision step, the rollout's step_s (compute of the decision)
+    cycle_s: list[float]  # per decision step, StepRecord to StepRecord (the decision step)
+    network_s: float  # total over the run
+    cache_hits: int | None  # predictor cache hits / lookups, None without a cache
+    cache_lookups: int | None
+    status: str
+
+    @property
+    def median_step_s(self) -> float:
+        """Median wall time of a decision step (decide + drive to the next decision)."""
+        return statistics.median(self.cycle_s) if self.cycle_s else 0.0
+
+    @property
+    def median_decide_s(self) -> float:
+        """Median wall time of the decision's compute alone."""
+        return statistics.median(self.step_s) if self.step_s else 0.0
+
+    @property
+    def outside_steps_s(self) -> float:
+        """Wall time not spent deciding: simulation, mapping, logging."""
+        return self.wall_s - sum(self.step_s)
+
+
+def _env_root() -> Path:
+    return Path(__file__).resolve().parents[2]
+
+
+def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: int | None = None):  # type: ignore[no-untyped-def]
+    """Run ``config`` (MCAP inline, no .rrd) and return a :class:`StudyRun`."""
+    from explorer.rollout import rollout
+    from explorer.world.floorplan import load_plan
+    from recorder import RunWriter
+
+    plan = load_plan(config.env_path)
+    stats0 = _cache_stats(predictor)
+    steps: list[StepRecord] = []
+    summary: RunSummary | None = None
+    sim_s = 0.0
+    arrivals: list[float] = []
+    with tempfile.TemporaryDirectory(prefix="explog-study-") as tmp:
+        writer = RunWriter(Path(tmp), name="study", rrd=False)
+        t0 = time.perf_counter()
+        try:
+            for record in rollout(config, plan=plan, predictor=predictor):  # type: ignore[arg-type]
+                writer.write(record)
+                if isinstance(record, StepRecord):
+                    # The step's decision started step_s before its record arrived.
+                    arrivals.append(time.perf_counter() - record.timings_s.get("step_s", 0.0))
+                    steps.append(record)
+                    sim_s = record.sim_time_s
+                    if stop_after_steps is not None and len(steps) >= stop_after_steps:
+                        break
+                if isinstance(record, RunSummary):
+                    summary = record
+                    sim_s = record.exploration_time_s
+        finally:
+            writer.close()
+        wall_s = time.perf_counter() - t0
+    ends = [*arrivals[1:], t0 + wall_s]
+    cycles = [b - a for a, b in zip(arrivals, ends, strict=True)]
+    stats1 = _cache_stats(predictor)
+    hits = lookups = None
+    if stats0 is not None and stats1 is not None:
+        hits, lookups = stats1[0] - stats0[0], stats1[1] - stats0[1]
+    return StudyRun(
+        env=Path(config.env_path).stem,
+        method=config.method,
+        score_all=config.score_all,
+        wall_s=wall_s,
+        sim_s=sim_s,
+        steps=len(steps),
+        step_s=[s.timings_s.get("step_s", 0.0) for s in steps],
+        cycle_s=cycles,
+        network_s=sum(s.timings_s.get("network_s", 0.0) for s in steps),
+        cache_hits=hits,
+        cache_lookups=lookups,
+        status=str(summary.status) if summary is not None else "partial",
+    )
+
+
+def _cache_stats(predictor: object | None) -> tuple[int, int] | None:
+    stats = getattr(predictor, "cache_stats", None)
+    return None if stats is None else stats()
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    runs: list[StudyRun]
+    calibration: dict[str, StudyRun]  # per plan: PI_m --score-all
+
+    def headline_estimate_s(self) -> float | None:
+        """Estimated wall time of the headline reproduction with 2 workers (None if partial)."""
+        total = 0.0
+        envs = {r.env for r in self.runs}
+        for r in self.runs:
+            cal = self.calibration.get(r.env)
+            if cal is None or not cal.step_s:
+                return None
+            mean_all = sum(cal.step_s) / len(cal.step_s)
+            total += r.outside_steps_s + r.steps * mean_all
+        if len(envs) != 4 or len(self.runs) != 4 * len(METHODS):
+            return None
+        return total * HEADLINE_SEEDS / HEADLINE_WORKERS
+
+    def format(self) -> str:
+        lines = [
+            "env   method   steps  status    wall s  median step s  (decide s)  sim s/wall s"
+            "  network  cache",
+        ]
+        for r in self.runs:
+            lines.append(_row(r))
+        lines.append("(* = --score-all; step = decide + drive to the next decision)")
+        if self.calibration:
+            lines.append("calibration (PI_m --score-all, seed 0):")
+            for cal in self.calibration.values():
+                lines.append(_row(cal))
+        lines.append("PI_m / I_m median decision step:")
+        by = {(r.env, r.method): r for r in self.runs}
+        for env in sorted({r.env for r in self.runs}):
+            pim, im = by.get((env, "PI_m")), by.get((env, "I_m"))
+            if pim is None or im is None or im.median_step_s <= 0:
+                continue
+            ratio = pim.median_step_s / im.median_step_s
+            ok = "met" if ratio <= 3.0 else "NOT met"
+            lines.append(
+                f"  {env}  {pim.median_step_s:.4f} / {im.median_step_s:.4f} s = {ratio:.2f}x"
+                f"  (target <= 3x: {ok})"
+            )
+        est = self.headline_estimate_s()
+        if est is None:
+            lines.append(
+                "headline reproduction estimate: needs all 4 plans x 7 methods (subset run)"
+            )
+        else:
+            ok = "met" if est <= 20 * 60 else "NOT met"
+            lines.append(
+                f"headline reproduction (4 plans x 7 methods x {HEADLINE_SEEDS} seeds, "
+                f"--score-all, {HEADLINE_WORKERS} workers): ~{est / 60:.1f} min "
+                f"(target <= 20 min: {ok})"
+            )
+        return "\n".join(lines)
+
+
+def _row(r: StudyRun) -> str:
+    cache = "-"
+    if r.cache_lookups and r.cache_hits is not None:
+        cache = f"{r.cache_hits / r.cache_lookups:.1%} of {r.cache_lookups}"
+    name = r.method + ("*" if r.score_all else "")
+    share = r.network_s / r.wall_s if r.wall_s > 0 else 0.0
+    speed = r.sim_s / r.wall_s if r.wall_s > 0 else 0.0
+    return (
+        f"{r.env:5} {name:8} {r.steps:5}  {r.status:8} {r.wall_s:7.2f}  {r.median_step_s:13.4f}"
+        f"  {r.median_decide_s:10.4f}  {speed:12.1f}  {share:7.1%}  {cache}"
+    )
+
+
+def run_study(
+    envs: Sequence[str] = STUDY_ENVS,
+    methods: Sequence[str] = METHODS,
+    *,
+    calibrate: bool = True,
+    progress: bool = True,
+    time_cap_s: float | None = None,
+) -> StudyResult:
+    """Run the study (see the module doc); ``envs``/``methods`` select a subset.
+
+    ``time_cap_s`` caps every run's simulated time (tests; the benchmark runs uncapped).
+    """
+    import torch
+
+    from explog.commands.run import load_predictor
+
+    torch.set_num_threads(1)
+    root = _env_root()
+    runs: list[StudyRun] = []
+    calibration: dict[str, StudyRun] = {}
+    predictor = None
+    # Warm up the compiled kernels and the predictor outside the timed runs.
+    first_env = envs[0] if Path(envs[0]).exists() else str(root / envs[0])
+    first = RunConfig(env_path=first_env, method="PI_m", seed=0)
+    predictor = load_predictor(first)
+    study_run(replace(first, score_all=True), predictor=predictor, stop_after_steps=1)
+
+    def make(path: str, method: str, score_all: bool = False) -> RunConfig:
+        config = RunConfig(env_path=path, method=method, seed=0, score_all=score_all)
+        if time_cap_s is None:
+            return config
+        return replace(config, planner=replace(config.planner, time_cap_s=time_cap_s))
+
+    for env in envs:
+        path = env if Path(env).exists() else str(root / env)
+        for method in methods:
+            config = make(path, method)
+            run = study_run(config, predictor=predictor if method in PREDICTION_METHODS else None)
+            runs.append(run)
+            if progress:
+                print(_row(run), flush=True)
+        if calibrate:
+            cal = study_run(make(path, "PI_m", score_all=True), predictor=predictor)
+            calibration[cal.env] = cal
+            if progress:
+                print(_row(cal), flush=True)
+    return StudyResult(runs=runs, calibration=calibration)

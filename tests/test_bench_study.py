@@ -1,0 +1,69 @@
+"""The study benchmark: per-run figures and the headline reproduction's estimate."""
+
+from __future__ import annotations
+
+import pytest
+
+from explog.benchmarks.study import (
+    HEADLINE_SEEDS,
+    HEADLINE_WORKERS,
+    StudyResult,
+    StudyRun,
+    run_study,
+)
+from explog.commands.bench import BenchOptions, run_bench
+from explorer.config import METHODS
+from explorer.errors import InputError
+
+
+def _run(env: str, method: str, *, steps: int, step_s: float, wall_s: float) -> StudyRun:
+    return StudyRun(
+        env=env,
+        method=method,
+        score_all=False,
+        wall_s=wall_s,
+        sim_s=100.0,
+        steps=steps,
+        step_s=[step_s] * steps,
+        cycle_s=[wall_s / steps] * steps,
+        network_s=0.0,
+        cache_hits=None,
+        cache_lookups=None,
+        status="finished",
+    )
+
+
+def test_headline_estimate_replaces_each_step_by_a_score_all_step() -> None:
+    envs = ["envA", "envB", "envC", "envD"]
+    runs = [_run(e, m, steps=10, step_s=0.1, wall_s=3.0) for e in envs for m in METHODS]
+    calibration = {e: _run(e, "PI_m", steps=4, step_s=0.5, wall_s=4.0) for e in envs}
+    result = StudyResult(runs=runs, calibration=calibration)
+    # Per run: 3.0 - 10 * 0.1 outside the steps, plus 10 score-all steps of 0.5 s.
+    expected = len(runs) * (2.0 + 10 * 0.5) * HEADLINE_SEEDS / HEADLINE_WORKERS
+    assert result.headline_estimate_s() == pytest.approx(expected)
+    assert StudyResult(runs=runs[:-1], calibration=calibration).headline_estimate_s() is None
+    text = result.format()
+    assert "1.00x  (target <= 3x: met)" in text
+    assert f"~{expected / 60:.1f} min (target <= 20 min: met)" in text
+
+
+def test_study_runs_a_tiny_plan() -> None:
+    result = run_study(
+        ["tests/data/two_rooms.json"], ["I_m", "PI_m"], progress=False, time_cap_s=15.0
+    )
+    by = {r.method: r for r in result.runs}
+    assert set(by) == {"I_m", "PI_m"}
+    for r in [*result.runs, *result.calibration.values()]:
+        assert r.steps == len(r.cycle_s) == len(r.step_s) > 0
+        assert sum(r.cycle_s) <= r.wall_s + 1e-9
+        assert all(c >= s for c, s in zip(r.cycle_s, r.step_s, strict=True))
+    assert by["I_m"].network_s == 0.0 and by["PI_m"].network_s > 0.0
+    assert result.calibration["two_rooms"].score_all
+    assert "PI_m / I_m median decision step" in result.format()
+
+
+def test_bench_rejects_unknown_subsets() -> None:
+    with pytest.raises(InputError, match="unknown method"):
+        run_bench("study", BenchOptions(methods=("I_x",)))
+    with pytest.raises(InputError, match="floor plan not found"):
+        run_bench("study", BenchOptions(envs=("nope.json",)))
