@@ -219,11 +219,13 @@ def format_metrics_bench(result: MetricsBenchResult) -> str:
         )
     by_label = {row.label: row for row in result.rows}
     fsmi_ok = by_label["I_m"].visits_per_s >= 50e6
+    fsmi_fast = by_label["I_m"].visits_per_s >= 200e6
     ratio_ok = all(by_label[m].speedup >= 10.0 for m in ("I_v", "I_m"))
     lines += [
         "  cell visit: a cell listed by the traversal after the sensor's cell on a traced ray "
         "(traversal runs to full range); 'all 7' uses a random stand-in prediction",
-        f"  targets: I_m >= 50 M visits/s {'met' if fsmi_ok else 'MISSED'}; "
+        f"  targets: I_m >= 50 M visits/s {'met' if fsmi_ok else 'MISSED'}, "
+        f">= 200 M visits/s {'met' if fsmi_fast else 'MISSED'}; "
         f">= 10x the numpy reference for I_v and I_m {'met' if ratio_ok else 'MISSED'}",
     ]
     return "\n".join(lines)

@@ -107,3 +107,99 @@ def beam_angles(yaw_rad: float, fov_rad: float, n_beams: int) -> np.ndarray:
     """
     k = np.arange(n_beams, dtype=np.float64)
     return yaw_rad - fov_rad / 2.0 + (k + 0.5) * (fov_rad / n_beams)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _start(u0: float, v0: float, du: float, dv: float):  # type: ignore[no-untyped-def]
+    """Start cell, steps, first crossings and crossing spacings of :func:`traverse`."""
+    i = int(math.floor(v0))
+    j = int(math.floor(u0))
+    inf = 1e300
+    if du > 0.0:
+        step_j = 1
+        t_max_u = (j + 1.0 - u0) / du
+        t_delta_u = 1.0 / du
+    elif du < 0.0:
+        step_j = -1
+        t_max_u = (j - u0) / du
+        t_delta_u = -1.0 / du
+    else:
+        step_j = 0
+        t_max_u = inf
+        t_delta_u = inf
+    if dv > 0.0:
+        step_i = 1
+        t_max_v = (i + 1.0 - v0) / dv
+        t_delta_v = 1.0 / dv
+    elif dv < 0.0:
+        step_i = -1
+        t_max_v = (i - v0) / dv
+        t_delta_v = -1.0 / dv
+    else:
+        step_i = 0
+        t_max_v = inf
+        t_delta_v = inf
+    return i, j, step_i, step_j, t_max_u, t_max_v, t_delta_u, t_delta_v
+
+
+@nb.njit(cache=True, nogil=True)
+def traverse_pair(
+    u0: float,
+    v0: float,
+    du_a: float,
+    dv_a: float,
+    du_b: float,
+    dv_b: float,
+    max_t: float,
+    height: int,
+    width: int,
+    out_a: np.ndarray,
+    out_b: np.ndarray,
+) -> tuple[int, int]:
+    """Two rays from one start, traversed in lockstep: the cells of two :func:`traverse` calls.
+
+    Writes flat cell indices ``i * width + j`` (ray order) to ``out_a`` and ``out_b`` and
+    returns how many each got. Each ray takes exactly the steps of :func:`traverse`; running two
+    at once overlaps their loop-carried dependencies (each step waits on the previous one's
+    comparison), which is what bounds the speed of a single traversal.
+    """
+    i_a, j_a, si_a, sj_a, tu_a, tv_a, dtu_a, dtv_a = _start(u0, v0, du_a, dv_a)
+    i_b, j_b, si_b, sj_b, tu_b, tv_b, dtu_b, dtv_b = _start(u0, v0, du_b, dv_b)
+    if i_a < 0 or j_a < 0 or i_a >= height or j_a >= width:
+        return 0, 0
+    cap_a = out_a.shape[0]
+    cap_b = out_b.shape[0]
+    n_a = 0
+    n_b = 0
+    live_a = cap_a > 0
+    live_b = cap_b > 0
+    while live_a or live_b:
+        if live_a:
+            out_a[n_a] = i_a * width + j_a
+            n_a += 1
+            if tu_a < tv_a:
+                t = tu_a
+                tu_a += dtu_a
+                j_a += sj_a
+            else:
+                t = tv_a
+                tv_a += dtv_a
+                i_a += si_a
+            live_a = not (
+                t >= max_t or i_a < 0 or j_a < 0 or i_a >= height or j_a >= width or n_a >= cap_a
+            )
+        if live_b:
+            out_b[n_b] = i_b * width + j_b
+            n_b += 1
+            if tu_b < tv_b:
+                t = tu_b
+                tu_b += dtu_b
+                j_b += sj_b
+            else:
+                t = tv_b
+                tv_b += dtv_b
+                i_b += si_b
+            live_b = not (
+                t >= max_t or i_b < 0 or j_b < 0 or i_b >= height or j_b >= width or n_b >= cap_b
+            )
+    return n_a, n_b

@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numba as nb
 import numpy as np
 
-from explorer.mapping.raycast import max_cells, traverse
+from explorer.mapping.raycast import max_cells, traverse, traverse_pair
 
 P_CLAMP = 1e-6
 """Probabilities entering FSMI are clamped to [P_CLAMP, 1 - P_CLAMP]."""
@@ -248,3 +248,122 @@ def evaluate_rays_with(
             for b in range(n_beams):
                 acc += ray_val[windows[yaw, b]]
             out[pos, yaw] = acc
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _window_term(p: np.ndarray, d: np.ndarray, n: int, c_last: float, h: int, k: int) -> float:
+    """The k-th term of :func:`window_mi`'s sum."""
+    return p[k] * (_prefix_ext(d, n, c_last, k + h) - _prefix_ext(d, n, c_last, k - h - 1))
+
+
+@nb.njit(cache=True, nogil=True)
+def _window_mi_pair(pa, da, na, ca, pb, db, nb_, cb, half_window):  # type: ignore[no-untyped-def]
+    """Two :func:`window_mi` calls in one loop: each sum in its own order, chains overlapped."""
+    ta = 0.0
+    tb = 0.0
+    common = min(na, nb_) + 1
+    for k in range(1, common + 1):
+        ta += _window_term(pa, da, na, ca, half_window, k)
+        tb += _window_term(pb, db, nb_, cb, half_window, k)
+    for k in range(common + 1, na + 2):
+        ta += _window_term(pa, da, na, ca, half_window, k)
+    for k in range(common + 1, nb_ + 2):
+        tb += _window_term(pb, db, nb_, cb, half_window, k)
+    w = 2 * half_window + 1
+    return ta / w, tb / w
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _fsmi_cell(feat, idx, q_col, d, free_sum, surv):  # type: ignore[no-untyped-def]
+    """One cell of an FSMI beam, as in :func:`evaluate_rays`: (d_k, free_sum, surv, p_k)."""
+    d = d + feat[idx, F_OCC] + free_sum
+    free_sum += feat[idx, F_FREE]
+    q = feat[idx, q_col]
+    return d, free_sum, surv * (1.0 - q), q * surv
+
+
+@nb.njit(cache=True, nogil=True)
+def evaluate_fsmi_rays(
+    feat: np.ndarray,
+    height: int,
+    width: int,
+    positions_uv: np.ndarray,
+    dir_u: np.ndarray,
+    dir_v: np.ndarray,
+    max_t: float,
+    windows: np.ndarray,
+    q_col: int,
+    half_window: int,
+    out: np.ndarray,
+) -> int:
+    """:func:`evaluate_rays` for one FSMI metric alone (I_m: q_col F_Q_CUR, PI_m: F_Q_PRED).
+
+    out: (P, n_yaws) float64. Bit for bit the values of :func:`evaluate_rays` (a test checks):
+    every ray's sums take the same operations in the same order. Rays go two at a time
+    (:func:`traverse_pair`, then both rays' prefix sums and survival products in one loop),
+    so that the two rays' dependency chains overlap instead of running back to back.
+    """
+    n_rays = dir_u.shape[0]
+    n_yaws, n_beams = windows.shape
+    cap = max_cells(max_t)
+    cells_a = np.empty(cap, np.int64)
+    cells_b = np.empty(cap, np.int64)
+    p_a = np.empty(cap + 2)
+    p_b = np.empty(cap + 2)
+    d_a = np.empty(cap + 2)
+    d_b = np.empty(cap + 2)
+    ray_val = np.zeros(n_rays)
+    visits = 0
+    for pos in range(positions_uv.shape[0]):
+        u0 = positions_uv[pos, 0]
+        v0 = positions_uv[pos, 1]
+        for ray_a in range(0, n_rays, 2):
+            ray_b = ray_a + 1
+            if ray_b < n_rays:
+                m_a, m_b = traverse_pair(
+                    u0, v0, dir_u[ray_a], dir_v[ray_a], dir_u[ray_b], dir_v[ray_b],
+                    max_t, height, width, cells_a, cells_b,
+                )  # fmt: skip
+            else:
+                m_a, m_b = traverse_pair(
+                    u0, v0, dir_u[ray_a], dir_v[ray_a], dir_u[ray_a], dir_v[ray_a],
+                    max_t, height, width, cells_a, cells_b,
+                )  # fmt: skip
+                m_b = 0
+            n_a = m_a - 1 if m_a > 0 else 0  # beam cells 1..n; index 0 is the sensor
+            n_b = m_b - 1 if m_b > 0 else 0
+            visits += n_a + n_b
+            xa, fa, sa = 0.0, 0.0, 1.0
+            xb, fb, sb = 0.0, 0.0, 1.0
+            d_a[0] = 0.0
+            d_b[0] = 0.0
+            common = min(n_a, n_b)
+            for k in range(1, common + 1):
+                xa, fa, sa, pk = _fsmi_cell(feat, cells_a[k], q_col, xa, fa, sa)
+                d_a[k] = xa
+                p_a[k] = pk
+                xb, fb, sb, pk = _fsmi_cell(feat, cells_b[k], q_col, xb, fb, sb)
+                d_b[k] = xb
+                p_b[k] = pk
+            for k in range(common + 1, n_a + 1):
+                xa, fa, sa, pk = _fsmi_cell(feat, cells_a[k], q_col, xa, fa, sa)
+                d_a[k] = xa
+                p_a[k] = pk
+            for k in range(common + 1, n_b + 1):
+                xb, fb, sb, pk = _fsmi_cell(feat, cells_b[k], q_col, xb, fb, sb)
+                d_b[k] = xb
+                p_b[k] = pk
+            d_a[n_a + 1] = d_a[n_a] + fa
+            p_a[n_a + 1] = sa
+            d_b[n_b + 1] = d_b[n_b] + fb
+            p_b[n_b + 1] = sb
+            va, vb = _window_mi_pair(p_a, d_a, n_a, fa, p_b, d_b, n_b, fb, half_window)
+            ray_val[ray_a] = va
+            if ray_b < n_rays:
+                ray_val[ray_b] = vb
+        for yaw in range(n_yaws):
+            acc = 0.0
+            for b in range(n_beams):
+                acc += ray_val[windows[yaw, b]]
+            out[pos, yaw] = acc
+    return visits

@@ -286,10 +286,13 @@ def evaluate_positions_counted(
     model: BeamModel,
     *,
     reuse: bool = True,
+    paired: bool = True,
 ) -> Evaluation:
     """:func:`evaluate_positions` with counters; ``reuse=False`` forces per-yaw casting.
 
-    The counters are those of the fused pass of the shipped metrics.
+    The counters are those of the fused pass of the shipped metrics. ``paired=False`` keeps
+    I_m or PI_m alone on the general kernel instead of the paired one (the same values bit for
+    bit; tests compare them).
     """
     specs = _specs(layers, metrics)
     positions = np.ascontiguousarray(positions_uv, dtype=np.float64).reshape(-1, 2)
@@ -310,21 +313,24 @@ def evaluate_positions_counted(
             for spec in fused:
                 want[spec.kernel_slot] = True
             out = np.zeros((K.N_SLOTS, n_pos, model.n_yaws))
-            visits = int(
-                K.evaluate_rays(
-                    feat,
-                    height,
-                    width,
-                    positions,
-                    dir_u,
-                    dir_v,
-                    max_t,
-                    plan.windows,
-                    want,
-                    int(model.half_window),
-                    out,
-                )
-            )
+            slots = [spec.kernel_slot for spec in fused]
+            if paired and slots in ([K.S_I_M], [K.S_PI_M]):
+                # One FSMI metric alone (an I_m or PI_m run): the two-rays-at-a-time kernel,
+                # the same values bit for bit.
+                q_col = K.F_Q_CUR if slots[0] == K.S_I_M else K.F_Q_PRED
+                visits = int(
+                    K.evaluate_fsmi_rays(
+                        feat, height, width, positions, dir_u, dir_v, max_t, plan.windows,
+                        q_col, int(model.half_window), out[slots[0]],
+                    )
+                )  # fmt: skip
+            else:
+                visits = int(
+                    K.evaluate_rays(
+                        feat, height, width, positions, dir_u, dir_v, max_t, plan.windows,
+                        want, int(model.half_window), out,
+                    )
+                )  # fmt: skip
             rays = n_pos * plan.angles_rad.shape[0]
             for spec in fused:
                 values[spec.name] = out[spec.kernel_slot].copy()
