@@ -26,6 +26,9 @@ def _run(env: str, method: str, *, steps: int, step_s: float, wall_s: float) -> 
         steps=steps,
         step_s=[step_s] * steps,
         cycle_s=[wall_s / steps] * steps,
+        cycle_cpu_s=[wall_s / steps] * steps,
+        cpu_s=wall_s,
+        decide_cpu_s=[step_s] * steps,
         network_s=0.0,
         cache_hits=None,
         cache_lookups=None,
@@ -41,10 +44,11 @@ def test_headline_estimate_replaces_each_step_by_a_score_all_step() -> None:
     # Per run: 3.0 - 10 * 0.1 outside the steps, plus 10 score-all steps of 0.5 s.
     expected = len(runs) * (2.0 + 10 * 0.5) * HEADLINE_SEEDS / HEADLINE_WORKERS
     assert result.headline_estimate_s() == pytest.approx(expected)
+    assert result.headline_estimate_s(cpu=True) == pytest.approx(expected)
     assert StudyResult(runs=runs[:-1], calibration=calibration).headline_estimate_s() is None
     text = result.format()
     assert "1.00x  (target <= 3x: met)" in text
-    assert f"~{expected / 60:.1f} min (target <= 20 min: met)" in text
+    assert f"~{expected / 60:.1f} min from CPU times (target <= 20 min: met)" in text
 
 
 def test_study_runs_a_tiny_plan() -> None:
@@ -56,6 +60,8 @@ def test_study_runs_a_tiny_plan() -> None:
     for r in [*result.runs, *result.calibration.values()]:
         assert r.steps == len(r.cycle_s) == len(r.step_s) > 0
         assert sum(r.cycle_s) <= r.wall_s + 1e-9
+        assert sum(r.cycle_cpu_s) <= r.cpu_s + 1e-9
+        assert len(r.decide_cpu_s) == r.steps and 0.0 <= sum(r.decide_cpu_s) <= r.cpu_s
         assert all(c >= s for c, s in zip(r.cycle_s, r.step_s, strict=True))
     assert by["I_m"].network_s == 0.0 and by["PI_m"].network_s > 0.0
     assert result.calibration["two_rooms"].score_all

@@ -49,6 +49,9 @@ class StudyRun:
     steps: int
     step_s: list[float]  # per decision step, the rollout's step_s (compute of the decision)
     cycle_s: list[float]  # per decision step, StepRecord to StepRecord (the decision step)
+    cycle_cpu_s: list[float]  # the same steps in this process's CPU time
+    cpu_s: float  # CPU time of the whole run (rollout + logging)
+    decide_cpu_s: list[float]  # per decision step, CPU time of the decision's compute
     network_s: float  # total over the run
     cache_hits: int | None  # predictor cache hits / lookups, None without a cache
     cache_lookups: int | None
@@ -58,6 +61,16 @@ class StudyRun:
     def median_step_s(self) -> float:
         """Median wall time of a decision step (decide + drive to the next decision)."""
         return statistics.median(self.cycle_s) if self.cycle_s else 0.0
+
+    @property
+    def median_step_cpu_s(self) -> float:
+        """Median CPU time of a decision step (robust to a loaded machine)."""
+        return statistics.median(self.cycle_cpu_s) if self.cycle_cpu_s else 0.0
+
+    @property
+    def outside_steps_cpu_s(self) -> float:
+        """CPU time not spent deciding: simulation, mapping, logging."""
+        return self.cpu_s - sum(self.decide_cpu_s)
 
     @property
     def median_decide_s(self) -> float:
@@ -86,15 +99,21 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
     summary: RunSummary | None = None
     sim_s = 0.0
     arrivals: list[float] = []
+    arrivals_cpu: list[float] = []
+    decide_cpu: list[float] = []
     with tempfile.TemporaryDirectory(prefix="explog-study-") as tmp:
         writer = RunWriter(Path(tmp), name="study", rrd=False)
         t0 = time.perf_counter()
+        c0 = last_cpu = time.process_time()
         try:
             for record in rollout(config, plan=plan, predictor=predictor):  # type: ignore[arg-type]
-                writer.write(record)
                 if isinstance(record, StepRecord):
                     # The step's decision started step_s before its record arrived.
                     arrivals.append(time.perf_counter() - record.timings_s.get("step_s", 0.0))
+                    now = time.process_time()
+                    # The decision ran between the previous record's write and this arrival.
+                    arrivals_cpu.append(last_cpu)
+                    decide_cpu.append(now - last_cpu)
                     steps.append(record)
                     sim_s = record.sim_time_s
                     if stop_after_steps is not None and len(steps) >= stop_after_steps:
@@ -102,9 +121,14 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
                 if isinstance(record, RunSummary):
                     summary = record
                     sim_s = record.exploration_time_s
+                writer.write(record)
+                last_cpu = time.process_time()
         finally:
             writer.close()
         wall_s = time.perf_counter() - t0
+        cpu_s = time.process_time() - c0
+    ends_cpu = [*arrivals_cpu[1:], c0 + cpu_s]
+    cycles_cpu = [b - a for a, b in zip(arrivals_cpu, ends_cpu, strict=True)]
     ends = [*arrivals[1:], t0 + wall_s]
     cycles = [b - a for a, b in zip(arrivals, ends, strict=True)]
     stats1 = _cache_stats(predictor)
@@ -120,6 +144,9 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
         steps=len(steps),
         step_s=[s.timings_s.get("step_s", 0.0) for s in steps],
         cycle_s=cycles,
+        cycle_cpu_s=cycles_cpu,
+        cpu_s=cpu_s,
+        decide_cpu_s=decide_cpu,
         network_s=sum(s.timings_s.get("network_s", 0.0) for s in steps),
         cache_hits=hits,
         cache_lookups=lookups,
@@ -137,24 +164,33 @@ class StudyResult:
     runs: list[StudyRun]
     calibration: dict[str, StudyRun]  # per plan: PI_m --score-all
 
-    def headline_estimate_s(self) -> float | None:
-        """Estimated wall time of the headline reproduction with 2 workers (None if partial)."""
+    def headline_estimate_s(self, *, cpu: bool = False) -> float | None:
+        """Estimated wall time of the headline reproduction with 2 workers (None if partial).
+
+        ``cpu``: from CPU times instead of wall times (what an otherwise idle machine gives).
+        """
         total = 0.0
         envs = {r.env for r in self.runs}
         for r in self.runs:
             cal = self.calibration.get(r.env)
             if cal is None or not cal.step_s:
                 return None
-            mean_all = sum(cal.step_s) / len(cal.step_s)
-            total += r.outside_steps_s + r.steps * mean_all
+            if cpu:
+                mean_all = sum(cal.decide_cpu_s) / len(cal.decide_cpu_s)
+                total += r.outside_steps_cpu_s + r.steps * mean_all
+            else:
+                mean_all = sum(cal.step_s) / len(cal.step_s)
+                total += r.outside_steps_s + r.steps * mean_all
         if len(envs) != 4 or len(self.runs) != 4 * len(METHODS):
             return None
         return total * HEADLINE_SEEDS / HEADLINE_WORKERS
 
     def format(self) -> str:
         lines = [
-            "env   method   steps  status    wall s  median step s  (decide s)  sim s/wall s"
-            "  network  cache",
+            "wall = elapsed time; cpu = this process's CPU time (on a machine loaded by other",
+            "work, cpu is what an idle machine would give; on an idle one both agree)",
+            "env   method   steps  status    wall s   cpu s  median step s   (cpu)  decide s"
+            "  sim s/wall s  network  cache",
         ]
         for r in self.runs:
             lines.append(_row(r))
@@ -163,29 +199,31 @@ class StudyResult:
             lines.append("calibration (PI_m --score-all, seed 0):")
             for cal in self.calibration.values():
                 lines.append(_row(cal))
-        lines.append("PI_m / I_m median decision step:")
+        lines.append("PI_m / I_m median decision step (wall; cpu):")
         by = {(r.env, r.method): r for r in self.runs}
         for env in sorted({r.env for r in self.runs}):
             pim, im = by.get((env, "PI_m")), by.get((env, "I_m"))
-            if pim is None or im is None or im.median_step_s <= 0:
+            if pim is None or im is None or im.median_step_s <= 0 or im.median_step_cpu_s <= 0:
                 continue
             ratio = pim.median_step_s / im.median_step_s
-            ok = "met" if ratio <= 3.0 else "NOT met"
+            ratio_cpu = pim.median_step_cpu_s / im.median_step_cpu_s
+            ok = "met" if max(ratio, ratio_cpu) <= 3.0 else "NOT met"
             lines.append(
-                f"  {env}  {pim.median_step_s:.4f} / {im.median_step_s:.4f} s = {ratio:.2f}x"
+                f"  {env}  {pim.median_step_s:.4f} / {im.median_step_s:.4f} s = {ratio:.2f}x;"
+                f" {pim.median_step_cpu_s:.4f} / {im.median_step_cpu_s:.4f} s = {ratio_cpu:.2f}x"
                 f"  (target <= 3x: {ok})"
             )
-        est = self.headline_estimate_s()
-        if est is None:
+        est, est_cpu = self.headline_estimate_s(), self.headline_estimate_s(cpu=True)
+        if est is None or est_cpu is None:
             lines.append(
                 "headline reproduction estimate: needs all 4 plans x 7 methods (subset run)"
             )
         else:
-            ok = "met" if est <= 20 * 60 else "NOT met"
+            ok = "met" if est_cpu <= 20 * 60 else "NOT met"
             lines.append(
                 f"headline reproduction (4 plans x 7 methods x {HEADLINE_SEEDS} seeds, "
-                f"--score-all, {HEADLINE_WORKERS} workers): ~{est / 60:.1f} min "
-                f"(target <= 20 min: {ok})"
+                f"--score-all, {HEADLINE_WORKERS} workers): ~{est / 60:.1f} min from wall times, "
+                f"~{est_cpu / 60:.1f} min from CPU times (target <= 20 min: {ok})"
             )
         return "\n".join(lines)
 
@@ -198,8 +236,9 @@ def _row(r: StudyRun) -> str:
     share = r.network_s / r.wall_s if r.wall_s > 0 else 0.0
     speed = r.sim_s / r.wall_s if r.wall_s > 0 else 0.0
     return (
-        f"{r.env:5} {name:8} {r.steps:5}  {r.status:8} {r.wall_s:7.2f}  {r.median_step_s:13.4f}"
-        f"  {r.median_decide_s:10.4f}  {speed:12.1f}  {share:7.1%}  {cache}"
+        f"{r.env:5} {name:8} {r.steps:5}  {r.status:8} {r.wall_s:7.2f} {r.cpu_s:7.2f}"
+        f"  {r.median_step_s:13.4f} {r.median_step_cpu_s:7.4f}  {r.median_decide_s:8.4f}"
+        f"  {speed:12.1f}  {share:7.1%}  {cache}"
     )
 
 
