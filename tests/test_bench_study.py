@@ -12,8 +12,8 @@ from explog.benchmarks.study import (
     run_study,
 )
 from explog.commands.bench import BenchOptions, run_bench
-from explorer.config import METHODS
 from explorer.errors import InputError
+from explorer.registry import SHIPPED_METRICS as METHODS
 
 
 def _run(env: str, method: str, *, steps: int, step_s: float, wall_s: float) -> StudyRun:

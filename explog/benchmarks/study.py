@@ -29,7 +29,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from explorer.config import METHODS, PREDICTION_METHODS, RunConfig
+from explorer import registry
+from explorer.config import RunConfig
 from explorer.records import RunSummary, StepRecord
 
 STUDY_ENVS = tuple(f"datasets/environments/env{k}.json" for k in (1, 2, 3, 4))
@@ -109,7 +110,7 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
             for record in rollout(config, plan=plan, predictor=predictor):  # type: ignore[arg-type]
                 if isinstance(record, StepRecord):
                     # The step's decision started step_s before its record arrived.
-                    arrivals.append(time.perf_counter() - record.timings_s.get("step_s", 0.0))
+                    arrivals.append(time.perf_counter() - record.timings_s.step_s)
                     now = time.process_time()
                     # The decision ran between the previous record's write and this arrival.
                     arrivals_cpu.append(last_cpu)
@@ -142,12 +143,12 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
         wall_s=wall_s,
         sim_s=sim_s,
         steps=len(steps),
-        step_s=[s.timings_s.get("step_s", 0.0) for s in steps],
+        step_s=[s.timings_s.step_s for s in steps],
         cycle_s=cycles,
         cycle_cpu_s=cycles_cpu,
         cpu_s=cpu_s,
         decide_cpu_s=decide_cpu,
-        network_s=sum(s.timings_s.get("network_s", 0.0) for s in steps),
+        network_s=sum(s.timings_s.network_s or 0.0 for s in steps),
         cache_hits=hits,
         cache_lookups=lookups,
         status=str(summary.status) if summary is not None else "partial",
@@ -181,7 +182,7 @@ class StudyResult:
             else:
                 mean_all = sum(cal.step_s) / len(cal.step_s)
                 total += r.outside_steps_s + r.steps * mean_all
-        if len(envs) != 4 or len(self.runs) != 4 * len(METHODS):
+        if len(envs) != 4 or len(self.runs) != 4 * len(registry.SHIPPED_METRICS):
             return None
         return total * HEADLINE_SEEDS / HEADLINE_WORKERS
 
@@ -244,7 +245,7 @@ def _row(r: StudyRun) -> str:
 
 def run_study(
     envs: Sequence[str] = STUDY_ENVS,
-    methods: Sequence[str] = METHODS,
+    methods: Sequence[str] | None = None,
     *,
     calibrate: bool = True,
     progress: bool = True,
@@ -253,7 +254,9 @@ def run_study(
     """Run the study (see the module doc); ``envs``/``methods`` select a subset.
 
     ``time_cap_s`` caps every run's simulated time (tests; the benchmark runs uncapped).
+    ``methods`` defaults to the seven shipped metrics.
     """
+    methods = registry.SHIPPED_METRICS if methods is None else tuple(methods)
     import torch
 
     from explog.commands.run import load_predictor
@@ -279,7 +282,9 @@ def run_study(
         path = env if Path(env).exists() else str(root / env)
         for method in methods:
             config = make(path, method)
-            run = study_run(config, predictor=predictor if method in PREDICTION_METHODS else None)
+            run = study_run(
+                config, predictor=predictor if registry.get(method).needs_prediction else None
+            )
             runs.append(run)
             if progress:
                 print(_row(run), flush=True)

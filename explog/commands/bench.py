@@ -117,10 +117,10 @@ def _plan_size_section() -> None:
 
 def _study_section(options: BenchOptions) -> None:
     from explog.benchmarks.study import STUDY_ENVS, run_study
-    from explorer.config import METHODS
+    from explorer import registry
 
     envs = options.envs or STUDY_ENVS
-    methods = options.methods or METHODS
+    methods = options.methods or registry.SHIPPED_METRICS
     print(
         f"seed 0, no --score-all, MCAP inline, no .rrd, one thread; plans {', '.join(envs)}; "
         f"methods {', '.join(methods)}"
@@ -177,15 +177,17 @@ SECTIONS: list[BenchSection] = [
 
 def run_bench(only: str | None = None, options: BenchOptions | None = None) -> list[str]:
     """Run every section (or only the named one) and return the names run."""
-    from explorer.config import METHODS
+    from explorer import registry
 
     options = options or BenchOptions()
     names = [section.name for section in SECTIONS]
     if only is not None and only not in names:
         raise InputError(f"unknown bench section {only!r}; choose one of {', '.join(names)}")
     for method in options.methods or ():
-        if method not in METHODS:
-            raise InputError(f"unknown method {method!r} in --methods; choose from {METHODS}")
+        if method not in registry.names():
+            raise InputError(
+                f"unknown method {method!r} in --methods; choose from {', '.join(registry.names())}"
+            )
     for env in options.envs or ():
         if not Path(env).is_file():
             raise InputError(f"floor plan not found in --envs: {env}")
