@@ -271,6 +271,8 @@ def run_study(
     first = RunConfig(env_path=first_env, method="PI_m", seed=0)
     predictor = load_predictor(first)
     study_run(replace(first, score_all=True), predictor=predictor, stop_after_steps=1)
+    for method in ("I_m", "PI_m"):  # the single-FSMI kernel is a kernel of its own
+        study_run(replace(first, method=method), predictor=predictor, stop_after_steps=1)
 
     def make(path: str, method: str, score_all: bool = False) -> RunConfig:
         config = RunConfig(env_path=path, method=method, seed=0, score_all=score_all)
