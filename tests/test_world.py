@@ -70,7 +70,7 @@ def test_walls_stop_the_robot_body() -> None:
 
 
 def test_direct_segment_queries_match_pymunk_api_bit_for_bit() -> None:
-    """The cffi fast path of World.scan returns exactly what Space.segment_query_first gives."""
+    """The cffi fast path of World.scan (segment walls) is what Space.segment_query_first gives."""
     from explorer.world.floorplan import load_plan
 
     plan = load_plan("datasets/environments/env3.json")
@@ -78,14 +78,14 @@ def test_direct_segment_queries_match_pymunk_api_bit_for_bit() -> None:
     fast = World(
         plan.segments(),
         robot=RobotConfig(),
-        sensor=SensorConfig(),
+        sensor=SensorConfig(wall_model="segment"),
         start=Pose2D(0.0, 0.0, 0.0),
         noise_rng=np.random.default_rng(11),
     )
     slow = World(
         plan.segments(),
         robot=RobotConfig(),
-        sensor=SensorConfig(),
+        sensor=SensorConfig(wall_model="segment"),
         start=Pose2D(0.0, 0.0, 0.0),
         noise_rng=np.random.default_rng(11),
     )
