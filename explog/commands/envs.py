@@ -16,6 +16,7 @@ import typer
 
 from explog.app import app, handles_input_errors
 from explorer.errors import InputError
+from explorer.mapping.grid import GridGeometry
 from explorer.world.floorplan import FloorPlan, Plan, load_plan, parse_plan, plan_to_json
 from explorer.world.generator import KINDS, generate_plan
 from explorer.world.gridmap import (
@@ -231,10 +232,9 @@ def import_grid(
     if keep_largest or start_xy_m is not None:
         start_ij = None
         if start_xy_m is not None:
-            start_ij = (
-                int(np.floor((start_xy_m[1] - plan.origin_m[1]) / plan.resolution_m)),
-                int(np.floor((start_xy_m[0] - plan.origin_m[0]) / plan.resolution_m)),
-            )
+            h, w = occ.shape
+            src_grid = GridGeometry(plan.origin_m[0], plan.origin_m[1], plan.resolution_m, h, w)
+            start_ij = src_grid.world_to_cell(*start_xy_m)
         occ = keep_component(occ, start_ij)
     result = make_grid_plan(
         occ,

@@ -49,10 +49,11 @@ GRID_FORMAT = "explog.occupancy_grid"
 GRID_FORMAT_VERSION = 1
 
 WALL_INSET_M = 1e-4
-"""How far a physical wall lies inside its occupied cell (and extends past its ends)."""
+"""How far a physical wall lies inside its occupied cell (see :func:`grid_walls` for its ends)."""
 
-_MAX_CELLS = 40_000_000
-"""Largest source grid accepted (a 200 m x 200 m plan at 0.03 m)."""
+GRID_MAX_CELLS = 40_000_000
+"""Largest grid of a grid plan accepted, its source grid and its mapping grid alike (a
+200 m x 200 m plan at 0.03 m)."""
 
 MODES = ("trinary", "scale", "raw")
 
@@ -97,23 +98,6 @@ class GridPlan:
     def segments(self) -> np.ndarray:
         """(N, 4) float64 ``x1, y1, x2, y2`` of every wall (see module doc)."""
         return grid_walls(self.occupied, self.resolution_m, self.origin_m)
-
-    def geometry(self, *, resolution_m: float, margin_m: float) -> GridGeometry:
-        """The mapping grid: the source grid's box plus ``margin_m``, at ``resolution_m``."""
-        if not (math.isfinite(resolution_m) and resolution_m > 0):
-            raise InputError(f"resolution_m must be a positive number, got {resolution_m!r}")
-        if not (math.isfinite(margin_m) and margin_m >= 0):
-            raise InputError(f"margin_m must be a non-negative number, got {margin_m!r}")
-        ox, oy = self.origin_m[0] - margin_m, self.origin_m[1] - margin_m
-        (x1, y1) = self.bbox_max
-        width = max(1, math.ceil((x1 + margin_m - ox) / resolution_m - 1e-9))
-        height = max(1, math.ceil((y1 + margin_m - oy) / resolution_m - 1e-9))
-        if width * height > _MAX_CELLS:
-            raise InputError(
-                f"a {height} x {width} grid at resolution_m={resolution_m} is too large; "
-                "use a coarser resolution"
-            )
-        return GridGeometry(ox, oy, resolution_m, height, width)
 
     def ground_truth_occupied(self, geometry: GridGeometry) -> np.ndarray:
         """(H, W) bool on ``geometry``: occupied wins over free; outside the source occupied."""
@@ -160,7 +144,7 @@ def make_grid_plan(
     occ = np.asarray(occupied)
     if occ.ndim != 2 or occ.shape[0] < 3 or occ.shape[1] < 3:
         raise InputError(f"{source}: an occupancy grid must be 2-D and at least 3 x 3 cells")
-    if occ.size > _MAX_CELLS:
+    if occ.size > GRID_MAX_CELLS:
         raise InputError(f"{source}: a {occ.shape[0]} x {occ.shape[1]} grid is too large")
     if not (isinstance(resolution_m, int | float) and math.isfinite(resolution_m)):
         raise InputError(f"{source}: resolution must be a finite number, got {resolution_m!r}")
@@ -189,7 +173,7 @@ def parse_grid_document(data: dict[str, Any], text: str, *, source: str) -> Grid
         sha = str(data["sha256"])
     except (KeyError, TypeError, ValueError, IndexError, zlib.error) as exc:
         raise InputError(f"{source}: malformed occupancy-grid document ({exc})") from None
-    if len(shape) != 2 or shape[0] * shape[1] > _MAX_CELLS or min(shape) < 3:
+    if len(shape) != 2 or shape[0] * shape[1] > GRID_MAX_CELLS or min(shape) < 3:
         raise InputError(f"{source}: bad grid shape {list(shape)}")
     bits = np.unpackbits(np.frombuffer(packed, np.uint8))
     if bits.size < shape[0] * shape[1]:

@@ -20,7 +20,7 @@ import numpy as np
 from explorer.errors import InputError
 from explorer.mapping.grid import GridGeometry
 from explorer.world.floorplan import FloorPlan, Plan
-from explorer.world.gridmap import GridPlan
+from explorer.world.gridmap import GRID_MAX_CELLS, GridPlan
 
 _MAX_CELLS = 200_000_000
 """Refuse grids larger than this (a resolution typo would otherwise exhaust memory)."""
@@ -42,12 +42,19 @@ class GroundTruth:
 
 
 def plan_geometry(
-    plan: FloorPlan, *, resolution_m: float, margin_m: float, offset_m: float = 0.0
+    plan: Plan,
+    *,
+    resolution_m: float,
+    margin_m: float,
+    offset_m: float = 0.0,
+    max_cells: int = _MAX_CELLS,
 ) -> GridGeometry:
-    """Grid covering the plan's bbox plus ``margin_m`` on every side.
+    """Grid covering the plan's bbox plus ``margin_m`` on every side (a grid plan's bbox is
+    its source grid's box).
 
     ``offset_m`` moves the origin that much further down and left in x and y (a fraction
-    of a cell), so the walls fall elsewhere inside their cells.
+    of a cell), so the walls fall elsewhere inside their cells. A grid of more than
+    ``max_cells`` cells is an InputError.
     """
     if not (math.isfinite(resolution_m) and resolution_m > 0):
         raise InputError(f"resolution_m must be a positive number, got {resolution_m!r}")
@@ -58,7 +65,7 @@ def plan_geometry(
     # The small tolerance keeps an exact multiple from gaining a spurious extra column.
     width = max(1, math.ceil((plan.bbox_max[0] + margin_m - ox) / resolution_m - 1e-9))
     height = max(1, math.ceil((plan.bbox_max[1] + margin_m - oy) / resolution_m - 1e-9))
-    if width * height > _MAX_CELLS:
+    if width * height > max_cells:
         raise InputError(
             f"a {height} x {width} grid at resolution_m={resolution_m} is too large; "
             "use a coarser resolution"
@@ -156,7 +163,9 @@ def rasterize(
     no free cell at this resolution.
     """
     if isinstance(plan, GridPlan):
-        geometry = plan.geometry(resolution_m=resolution_m, margin_m=margin_m)
+        geometry = plan_geometry(
+            plan, resolution_m=resolution_m, margin_m=margin_m, max_cells=GRID_MAX_CELLS
+        )
         if offset_m:
             # One more row and column keep the margin covered after the shift.
             geometry = dataclasses.replace(
