@@ -65,6 +65,9 @@ app = _App(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Help texts are plain text (paths like OUT/ENV/METHOD[/SETTINGS]); rich markup would
+    # parse their brackets as tags and crash `--help` (typer >= 0.2x renders markup by default).
+    rich_markup_mode=None,
 )
 
 F = TypeVar("F", bound=Callable[..., Any])

@@ -13,7 +13,8 @@ with the same writer to a temporary log, and compares the two logs:
   differently) is compared record by record instead, still bit for bit, and the result says so;
 - **tolerance** (the default when any of those differ, which the result states): the
   records are compared field by field, floating-point values within
-  ``|a - b| <= atol + rtol * |b|`` (:data:`RTOL`, :data:`ATOL`) and every discrete value
+  ``|a - b| <= atol + rtol * |b|`` (:data:`RTOL`, :data:`ATOL`; :data:`NETWORK_RTOL`,
+  :data:`NETWORK_ATOL` for a run that used the network) and every discrete value
   (indices, counts, masks, status) exactly. A decision that flips is still a difference.
 
 A log that holds only part of a run (truncated, or interrupted by a signal) is compared as a
@@ -48,6 +49,13 @@ RTOL = 1e-6
 """Relative tolerance of a re-simulation on another platform (float fields)."""
 ATOL = 1e-9
 """Absolute tolerance of a re-simulation on another platform (float fields)."""
+NETWORK_RTOL = 1e-4
+"""Relative tolerance on another platform for a run that used the network. Its float32
+convolutions run other oneDNN kernels on another CPU and round differently (measured: a
+prediction variance of 0.00791630 on an Intel Xeon is 0.00791630 - 1.0e-8, 1.3e-6 relative, on an
+AMD EPYC), and every value computed from the predictions (the PI_* metrics) inherits that."""
+NETWORK_ATOL = 1e-7
+"""Absolute tolerance on another platform for a run that used the network (see NETWORK_RTOL)."""
 
 Mode = Literal["auto", "exact", "tolerance"]
 
@@ -65,6 +73,8 @@ class Reproduction:
     difference: str | None  # the first difference, by step, channel and field
     platform: tuple[str, ...]  # how this machine differs from the one that wrote the log
     notes: tuple[str, ...]  # weights not verifiable, another code version, ...
+    rtol: float = 0.0  # the tolerances of a "tolerance" comparison
+    atol: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -76,7 +86,11 @@ class Reproduction:
         return 0 if self.ok else 1
 
     def describe(self) -> str:
-        how = "bit for bit" if self.mode == "exact" else f"within rtol {RTOL:g}, atol {ATOL:g}"
+        how = (
+            "bit for bit"
+            if self.mode == "exact"
+            else f"within rtol {self.rtol:g}, atol {self.atol:g}"
+        )
         lines = []
         if self.difference is not None:
             lines.append(f"{self.log}: not reproduced ({how}): {self.difference}")
@@ -208,7 +222,8 @@ def reproduce_log(
 
     log = read_log(path)
     packages = list(SIMULATION_PACKAGES)
-    if any(m in prediction_metrics() for m in log.start.metrics):
+    network = any(m in prediction_metrics() for m in log.start.metrics)
+    if network:
         packages.append("torch")
     platform = platform_differences(log, packages)
     chosen: Literal["exact", "tolerance"]
@@ -217,6 +232,9 @@ def reproduce_log(
     else:
         chosen = mode
     complete = log_is_complete(log)
+    rtol, atol = (0.0, 0.0)
+    if chosen == "tolerance":
+        rtol, atol = (NETWORK_RTOL, NETWORK_ATOL) if network else (RTOL, ATOL)
     with tempfile.TemporaryDirectory(prefix="explog-reproduce-", dir=work_dir) as tmp:
         new_path, notes = resimulate(log, Path(tmp), weights=weights)
         code = code_difference(log)
@@ -247,7 +265,6 @@ def reproduce_log(
                     difference += f"the re-simulation {field.actual})"
                 steps_matched = found.step
         else:
-            rtol, atol = (RTOL, ATOL) if chosen == "tolerance" else (0.0, 0.0)
             field = first_record_difference(log, new, rtol=rtol, atol=atol, prefix=not complete)
             difference = field.describe() if field is not None else None
             steps_matched = field.step if field is not None else len(log.steps)
@@ -261,4 +278,6 @@ def reproduce_log(
         difference=difference,
         platform=platform,
         notes=tuple(notes),
+        rtol=rtol,
+        atol=atol,
     )

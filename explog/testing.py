@@ -84,7 +84,8 @@ def assert_reproduces(
     """Re-simulating ``log`` gives the same messages on every channel but timing.
 
     On the log's platform the comparison is bit for bit; elsewhere it is field by field
-    within ``explog.reproduce.RTOL`` / ``ATOL`` (``"tolerance"``), skipped (``"skip"``) or
+    within ``explog.reproduce.RTOL`` / ``ATOL`` (``NETWORK_RTOL`` / ``NETWORK_ATOL`` for a run
+    that used the network; ``"tolerance"``), skipped (``"skip"``) or
     still bit for bit (``"exact"``). A log of an unfinished run (truncated or interrupted)
     is compared as a prefix and fails unless ``allow_partial``.
     """

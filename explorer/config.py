@@ -205,6 +205,11 @@ class PlannerConfig:
     """The goal position is reached within this distance."""
     max_goal_attempts: int = 4
     """Times a frontier may be chosen and reached without being cleared before it is given up."""
+    replan_when_shrunk: bool = False
+    """Replanning policy (docs/method.md 4.5). False, the contract's: keep the goal until it is
+    reached, cleared, blocked or stuck. True: also re-decide as soon as fewer than
+    min_frontier_cells of the goal frontier's cells are still unobserved, i.e. once the frontier
+    is too small to be detected as one (the sensitivity study's alternative policy)."""
     sight_targets: int = 16
     """Frontier cells (spread evenly along it) a candidate must see one of to be kept."""
     stuck_window_s: float = 3.0

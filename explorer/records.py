@@ -209,6 +209,9 @@ class GoalEnd(StrEnum):
     """Arrived, but no cell of the frontier was observed (an unsuccessful attempt)."""
     GIVEN_UP = "given_up"
     """Arrived unseen for the planner.max_goal_attempts-th time: its cells stop counting."""
+    SHRUNK = "shrunk"
+    """Fewer than planner.min_frontier_cells of the goal frontier were left unobserved (only
+    with planner.replan_when_shrunk)."""
     BLOCKED = "blocked"
     """An obstacle seen after planning blocked the path."""
     STUCK = "stuck"

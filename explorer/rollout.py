@@ -166,6 +166,12 @@ def rollout(
             if env.map.observed[goal_cells[:, 0], goal_cells[:, 1]].all():
                 previous_end = GoalEnd.CLEARED
                 break
+            if pc.replan_when_shrunk and (
+                np.count_nonzero(~env.map.observed[goal_cells[:, 0], goal_cells[:, 1]])
+                < pc.min_frontier_cells
+            ):
+                previous_end = GoalEnd.SHRUNK
+                break
             if watch.blocked(env):
                 previous_end = GoalEnd.BLOCKED
                 break

@@ -209,3 +209,19 @@ def test_a_complete_map_stops_at_once(tmp_path: Path) -> None:
         _, s = _run(RunConfig(env_path=str(box), method="I_v", seed=seed))
         assert s.status is RunStatus.FINISHED and s.coverage == 1.0
         assert s.decision_steps == 1 and s.end_game.decisions_after_99 == 0
+
+
+def test_replan_when_shrunk_redecides_before_the_frontier_is_cleared() -> None:
+    """The alternative replanning policy: a goal whose frontier drops below min_frontier_cells
+    unobserved cells ends as ``shrunk``; the default policy never logs that reason."""
+    base = RunConfig(env_path=str(ROOT / "datasets/environments/env1.json"), method="I_n", seed=0)
+    plain_records, plain = _run(base)
+    alt_records, alt = _run(_with(base, "planner", replan_when_shrunk=True))
+
+    def ends(records: list) -> list[GoalEnd]:
+        return [r.previous_goal_end for r in records if isinstance(r, StepRecord)]
+
+    assert GoalEnd.SHRUNK not in ends(plain_records)
+    assert GoalEnd.SHRUNK in ends(alt_records)
+    assert ends(alt_records) != ends(plain_records)
+    assert alt.status is RunStatus.FINISHED and alt.coverage >= 0.99

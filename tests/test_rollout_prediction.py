@@ -65,3 +65,26 @@ def test_score_all_logs_seven_metrics_and_predictions(
         # The goal follows the run's own method.
         if sa.goal is not None:
             assert sa.goal.information == sa.viewpoints.values["PI_m"][sa.goal.viewpoint_index]
+
+
+@pytest.mark.parametrize("method", ["I_v", "PI_m"])
+def test_score_all_does_not_change_the_trajectory(
+    two_rooms_path: Path, tiny_weights: Path, method: str
+) -> None:
+    """Scoring every metric is observation only: same goals, poses and end as the plain run (the
+    study pairs its axes' runs with the headline's --score-all runs on this)."""
+    predictor = Predictor.load(tiny_weights)
+
+    def run(score_all: bool) -> list:
+        config = build_config(two_rooms_path, method, 1, score_all=score_all, weights=tiny_weights)
+        return list(rollout(config, predictor=predictor))
+
+    plain, every = run(False), run(True)
+    goals = [
+        [(s.goal.pose.x_m, s.goal.pose.y_m, s.goal.pose.yaw_rad) if s.goal else None for s in rs]
+        for rs in (plain, every)
+        for rs in [[r for r in rs if isinstance(r, StepRecord)]]
+    ]
+    assert goals[0] == goals[1] and len(goals[0]) > 1
+    assert plain[-1].exploration_time_s == every[-1].exploration_time_s
+    assert plain[-1].path_length_m == every[-1].path_length_m

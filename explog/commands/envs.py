@@ -31,7 +31,10 @@ from explorer.world.gridmap import (
 from explorer.world.raster import GroundTruth, rasterize
 
 envs_app = typer.Typer(
-    name="envs", help="Generate floor plans and render their previews.", no_args_is_help=True
+    name="envs",
+    help="Generate floor plans and render their previews.",
+    no_args_is_help=True,
+    rich_markup_mode=None,
 )
 app.add_typer(envs_app, name="envs")
 

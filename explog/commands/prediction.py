@@ -18,7 +18,9 @@ from explorer.paths import SHIPPED_WEIGHTS, resolve_data_path
 
 DEFAULT_WEIGHTS = Path(SHIPPED_WEIGHTS)  # resolved in the project, from any folder
 
-dataset_app = typer.Typer(help="Build and inspect the map-prediction training data.")
+dataset_app = typer.Typer(
+    help="Build and inspect the map-prediction training data.", rich_markup_mode=None
+)
 app.add_typer(dataset_app, name="dataset")
 
 

@@ -102,7 +102,7 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
                 "string",
                 "previous_goal_end",
                 15,
-                "reached, cleared, unseen, given_up, blocked, stuck",
+                "reached, cleared, shrunk, unseen, given_up, blocked, stuck",
             ),
             ("bool", "relaxed_clearance", 16, "goal planned with the relaxed clearance"),
         ),
