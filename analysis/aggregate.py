@@ -128,7 +128,7 @@ def method_order(method: pl.Expr) -> pl.Expr:
 
 def exploration_table(counted: pl.DataFrame) -> pl.DataFrame:
     """Per (env, method): n, finished, capped, stalled, time mean and sample std, coverage,
-    t90/t95, path length; ``all_finished`` and ``best`` (lowest mean time in its env among
+    t90/t95/t99, path length; ``all_finished`` and ``best`` (lowest mean time in its env among
     cells whose trials all finished; never a cell with a capped or stalled trial)."""
     table = (
         counted.group_by("env", "method")
@@ -143,6 +143,7 @@ def exploration_table(counted: pl.DataFrame) -> pl.DataFrame:
             pl.col("coverage").min().alias("coverage_min"),
             pl.col("time_to_90_s").mean().alias("t90_mean_s"),
             pl.col("time_to_95_s").mean().alias("t95_mean_s"),
+            pl.col("time_to_99_s").mean().alias("t99_mean_s"),
             pl.col("path_length_m").mean().alias("path_mean_m"),
             pl.col("seed").sort().alias("seeds"),
         )

@@ -51,9 +51,11 @@ RUN_SCHEMA: dict[str, Any] = {
     "coverage": pl.Float64,  # final coverage
     "time_to_90_s": pl.Float64,  # first simulated time at 90% coverage (NaN if never)
     "time_to_95_s": pl.Float64,
+    "time_to_99_s": pl.Float64,
     "decision_steps": pl.Int64,
     "path_length_m": pl.Float64,
     "wall_time_s": pl.Float64,
+    "config_json": pl.String,  # the resolved configuration (sorted JSON): any field, by name
 }
 """``load_runs``: one row per log found (unreadable ones too, as status ``corrupt``)."""
 
@@ -196,9 +198,11 @@ def run_row(log: LogData, *, sha256: str) -> dict[str, Any]:
         "coverage": s.coverage if s else (float(cover[-1]) if len(cover) else 0.0),
         "time_to_90_s": time_to_coverage(times, cover, 0.90),
         "time_to_95_s": time_to_coverage(times, cover, 0.95),
+        "time_to_99_s": time_to_coverage(times, cover, 0.99),
         "decision_steps": s.decision_steps if s else len(log.steps),
         "path_length_m": s.path_length_m if s else float("nan"),
         "wall_time_s": s.wall_time_s if s else float("nan"),
+        "config_json": json.dumps(config, sort_keys=True),
     }
 
 

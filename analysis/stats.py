@@ -81,10 +81,15 @@ def paired_tests(
     alpha: float = 0.05,
     seed: int = 0,
     resamples: int = 10_000,
+    value: str = "exploration_time_s",
 ) -> pl.DataFrame:
     """One row per (env, other method) (schema :data:`PAIRED_SCHEMA`); runs of one seed are
-    averaged first (only with --allow-mixed can there be several)."""
-    per_seed = counted.group_by("env", "method", "seed").agg(pl.col("exploration_time_s").mean())
+    averaged first (only with --allow-mixed can there be several). ``value``: the column
+    compared (exploration time by default; ``time_to_95_s`` etc. for another criterion; the
+    ``*_s`` columns of the result then hold that criterion)."""
+    per_seed = counted.group_by("env", "method", "seed").agg(
+        pl.col(value).mean().alias("exploration_time_s")
+    )
     rows = []
     for env in sorted(set(per_seed["env"])):
         sub = per_seed.filter(pl.col("env") == env)

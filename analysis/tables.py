@@ -141,6 +141,7 @@ DETAIL_COLUMNS = (
     ("coverage_min", ".4f"),
     ("t90_mean_s", ".1f"),
     ("t95_mean_s", ".1f"),
+    ("t99_mean_s", ".1f"),
     ("path_mean_m", ".1f"),
 )
 
@@ -156,7 +157,7 @@ def details(table: pl.DataFrame) -> TextTable:
         header=[c for c, _ in DETAIL_COLUMNS],
         rows=rows,
         caption="Per environment and method: counted trials by status, exploration time "
-        "(sample std), final coverage, mean times to 90% and 95% coverage, path length.",
+        "(sample std), final coverage, mean times to 90%, 95% and 99% coverage, path length.",
     )
 
 

@@ -35,9 +35,11 @@ def _run(method: str, seed: int, t: float, status: str = "finished", **extra) ->
         "coverage": 0.99,
         "time_to_90_s": t / 2,
         "time_to_95_s": t * 0.8,
+        "time_to_99_s": t * 0.9,
         "decision_steps": 10,
         "path_length_m": 20.0,
         "wall_time_s": 1.0,
+        "config_json": "{}",
     }
     row.update(extra)
     return row

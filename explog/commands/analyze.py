@@ -134,3 +134,74 @@ def analyze_command(
         f"wrote {len(report.files)} files to {report.out} ({report.logs} logs: "
         f"{len(sel.counted)} counted, {len(sel.excluded)} excluded); see {report.out / 'report.md'}"
     )
+
+
+@app.command("study")
+@handles_input_errors
+def study_command(
+    study: Annotated[
+        Path,
+        typer.Argument(help="Study root: headline/, lambda/, offset/, replan/, size/ sweeps."),
+    ],
+    out: Annotated[Path, typer.Option(help="Folder for the results (markdown and CSV).")],
+    axes: Annotated[
+        str,
+        typer.Option(help="Comma-separated axes: lambda, criterion, offset, replan, size."),
+    ] = "lambda,criterion,offset,replan,size",
+    cache_dir: Annotated[
+        Path | None,
+        typer.Option(help="Parquet cache folder (default $EXPLOG_CACHE_DIR or ~/.cache/explog)."),
+    ] = None,
+) -> None:
+    """The sensitivity study's results (docs/method.md section 11): per axis value and
+    environment the methods' means, the fastest, and PI_m's paired tests against each method;
+    with the headline runs, Table II beside the paper's."""
+    from analysis.study import AXES, study_report
+
+    names = [a.strip() for a in axes.split(",") if a.strip()]
+    unknown = sorted(set(names) - {a.name for a in AXES})
+    if unknown:
+        raise InputError(f"--axes: unknown axis {', '.join(unknown)}")
+    if not study.is_dir():
+        raise InputError(f"no study folder {study}")
+    files = study_report(study, out, axes=names, cache_dir=cache_dir)
+    headline = study / "headline"
+    if headline.is_dir():
+        files.append(_beside_paper(headline, out, cache_dir))
+    print(f"wrote {len(files)} files to {out}; see {out / 'sensitivity_results.md'}")
+
+
+def _beside_paper(headline: Path, out: Path, cache_dir: Path | None) -> Path:
+    from analysis.aggregate import exploration_table, select_runs
+    from analysis.loading import find_logs, load_frames
+    from analysis.paper import rank_agreement, table2_beside_paper
+    from analysis.tables import write_atomic
+
+    frames = load_frames(find_logs(headline), cache_dir=cache_dir, progress=False)
+    table = exploration_table(select_runs(frames.runs).counted)
+    agree = rank_agreement(table)
+    lines = [
+        "# Table II beside the paper's",
+        "",
+        f"Headline runs under `{headline}`. Paper: its Table II (10 trials, Gazebo worlds). "
+        "Ours: mean (sample std) of the exploration time over the counted trials, "
+        "finished/n, mean times to 90/95/99% coverage and path length. Ranks: 1 = fastest "
+        "mean in that environment; **bold**: the fastest.",
+        "",
+        *table2_beside_paper(table),
+        "",
+        "Ordering of the methods, ours against the paper's (Kendall's tau-b of the means; 1: the "
+        "same order, -1: reversed):",
+        "",
+        "| env | methods | tau | paper fastest | our fastest |",
+        "|---|---|---|---|---|",
+        *(
+            f"| {r['env']} | {r['methods']} | {r['kendall_tau']:+.2f} | {r['paper_fastest']} "
+            f"| {r['our_fastest']} |"
+            for r in agree.iter_rows(named=True)
+        ),
+        "",
+    ]
+    path = out / "table2_beside_paper.md"
+    write_atomic(path, "\n".join(lines))
+    return path
