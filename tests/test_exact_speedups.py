@@ -8,6 +8,7 @@ running as the code moves.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -113,3 +114,106 @@ def test_traverse_pair_lists_the_cells_of_two_traversals() -> None:
             m = traverse(u0, v0, np.cos(ang), np.sin(ang), max_t, height, width, ci, cj)
             assert count == m
             np.testing.assert_array_equal(got[:count], ci[:m] * width + cj[:m])
+
+
+def _both_fsmi_kernels(layers, positions, model) -> None:  # type: ignore[no-untyped-def]
+    """I_m and PI_m alone on their own kernel, then on the general one: the same bytes."""
+    from explorer.metrics import evaluate_positions_counted
+
+    for metric in ("I_m", "PI_m"):
+        plain = evaluate_positions_counted(layers, positions, [metric], model, paired=False)
+        alone = evaluate_positions_counted(layers, positions, [metric], model)
+        assert alone.cell_visits == plain.cell_visits
+        assert alone.values[metric].tobytes() == plain.values[metric].tobytes()
+
+
+@pytest.fixture(scope="module")
+def rollout_map() -> tuple[Any, np.ndarray]:
+    """A real mid-exploration map: the 4th decision step of an I_m run on env1."""
+    from explorer.config import RunConfig
+    from explorer.records import RunStart, StepRecord
+    from explorer.rollout import rollout
+
+    config = RunConfig(env_path=str(ROOT / "datasets/environments/env1.json"), method="I_m")
+    geometry = None
+    steps = 0
+    for record in rollout(config):
+        if isinstance(record, RunStart):
+            geometry = record.geometry
+        if isinstance(record, StepRecord) and record.viewpoints.count:
+            steps += 1
+            if steps == 4:
+                break
+    assert geometry is not None and steps == 4
+    return record, geometry.world_to_uv_array(record.viewpoints.xy_m)
+
+
+@pytest.mark.parametrize("half_window", [0, 1, 2, 5])
+def test_fsmi_kernel_is_bit_identical_on_a_rollout_map(
+    rollout_map: tuple[Any, np.ndarray], half_window: int
+) -> None:
+    """The one-FSMI-metric kernel (fused traversal, prefix sums and windows, compact table)
+    against the general kernel on a real map, its kept viewpoints and positions all over it."""
+    from explorer.metrics import BeamModel, MapLayers
+
+    record, viewpoints = rollout_map
+    observed = record.observed
+    rng = np.random.default_rng(half_window)
+    # A stand-in prediction in the unknown cells, with some extremes (clamped in FSMI).
+    pred_prob = np.where(observed, 0.5, rng.choice([0.0, 1e-9, 0.3, 0.7, 1.0], observed.shape))
+    pred_prob = np.where(rng.random(observed.shape) < 0.5, pred_prob, rng.random(observed.shape))
+    pred_var = np.where(observed, 0.0, 0.05)
+    layers = MapLayers.from_map(record.log_odds, observed, pred_prob, pred_var)
+    assert layers.unknown.any() and layers.occupied.any() and (~layers.unknown).any()
+    height, width = observed.shape
+    positions = np.concatenate(
+        [viewpoints, rng.uniform([-1.0, -1.0], [width + 1.0, height + 1.0], (40, 2))]
+    )
+    model = BeamModel(half_window=half_window)
+    _both_fsmi_kernels(layers, positions, model)
+    _both_fsmi_kernels(layers, positions, BeamModel(half_window=half_window, n_beams=89))
+
+
+def test_fsmi_kernel_is_bit_identical_at_edges() -> None:
+    """Tiny and one-row maps, positions on cell corners and grid edges, rays along the axes,
+    ranges shorter than a cell (beams without cells), odd ray counts, probabilities 0 and 1."""
+    from explorer.metrics import BeamModel, MapLayers
+
+    rng = np.random.default_rng(11)
+    cameras = [
+        {},
+        {"max_range_cells": 0.4},
+        {"max_range_cells": 1.0},
+        {"max_range_cells": 2.5, "half_window": 3},
+        {"n_beams": 1, "fov_rad": 0.1, "n_yaws": 4},  # yaw 0 is exactly along +u
+        {"n_beams": 3, "fov_rad": 2 * np.pi, "n_yaws": 1},  # three rays, one window
+        {"n_beams": 5, "fov_rad": 1.0, "n_yaws": 3, "max_range_cells": 7.0},
+    ]
+    for shape in ((1, 40), (40, 1), (3, 3), (17, 23)):
+        height, width = shape
+        log_odds = rng.choice([-40.0, -2.0, 0.0, 0.4, 3.0, 40.0], shape).astype(np.float32)
+        observed = rng.random(shape) < 0.6
+        pred_prob = np.where(observed, 0.5, rng.choice([0.0, 0.2, 0.9, 1.0], shape))
+        layers = MapLayers.from_map(log_odds, observed, pred_prob, np.zeros(shape))
+        corners = np.stack(
+            np.meshgrid(np.arange(width + 1.0), np.arange(height + 1.0)), axis=-1
+        ).reshape(-1, 2)
+        inside = rng.uniform([0.0, 0.0], [width, height], (10, 2))
+        positions = np.concatenate([corners, inside, [[-0.5, 0.5], [width + 0.1, 0.0]]])
+        for camera in cameras:
+            _both_fsmi_kernels(layers, positions, BeamModel(**camera))  # type: ignore[arg-type]
+
+
+def test_fsmi_table_holds_the_feature_columns() -> None:
+    """The compact table's values are the feature table's columns, bit for bit."""
+    from explorer.metrics import BeamModel, scoring
+    from explorer.metrics import kernels as K
+
+    layers = _random_layers(9, (30, 41))
+    model = BeamModel()
+    specs = scoring._specs(layers, ["I_m", "PI_m"])
+    feat = scoring._feature_table(layers, model, specs)
+    for slot, q_col in ((K.S_I_M, K.F_Q_CUR), (K.S_PI_M, K.F_Q_PRED)):
+        tab = scoring._fsmi_table(layers, model, slot).reshape(-1, K.T_STRIDE)
+        for t_col, f_col in ((K.T_OCC, K.F_OCC), (K.T_FREE, K.F_FREE), (K.T_Q, q_col)):
+            assert tab[:, t_col].tobytes() == feat[:, f_col].tobytes()

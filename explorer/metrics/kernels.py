@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numba as nb
 import numpy as np
 
-from explorer.mapping.raycast import max_cells, traverse, traverse_pair
+from explorer.mapping.raycast import _start, max_cells, traverse
 
 P_CLAMP = 1e-6
 """Probabilities entering FSMI are clamped to [P_CLAMP, 1 - P_CLAMP]."""
@@ -250,41 +250,61 @@ def evaluate_rays_with(
             out[pos, yaw] = acc
 
 
+# The compact per-cell table of :func:`evaluate_fsmi_rays`: three float64 per cell, flat.
+T_OCC = 0  # f(delta_occ, r), as F_OCC
+T_FREE = 1  # f(delta_free, r), as F_FREE
+T_Q = 2  # the termination probability (clamped o for I_m, clamped o^p for PI_m)
+T_STRIDE = 3
+
+
 @nb.njit(cache=True, nogil=True, inline="always")
-def _window_term(p: np.ndarray, d: np.ndarray, n: int, c_last: float, h: int, k: int) -> float:
-    """The k-th term of :func:`window_mi`'s sum."""
-    return p[k] * (_prefix_ext(d, n, c_last, k + h) - _prefix_ext(d, n, c_last, k - h - 1))
+def _fsmi_update(x, f, s, occ, free, q):  # type: ignore[no-untyped-def]
+    """One cell of an FSMI beam, as in :func:`evaluate_rays`: D_k, the free-gain sum up to k,
+    the survival product up to k, and P(e_k), from those of cell k-1 and the cell's terms."""
+    return x + occ + f, f + free, s * (1.0 - q), q * s
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _dda_step(tu, tv, dtu, dtv, i, j, si, sj, c, cu, cv, uh, uw):  # type: ignore[no-untyped-def]
+    """One step of :func:`~explorer.mapping.raycast.traverse`, which also moves the table offset.
+
+    Returns (t, tu, tv, i, j, c, out): the crossing distance the step took, the updated state,
+    and whether the step left the grid. Only the coordinate that moved can leave it, and one
+    unsigned comparison tests both of its bounds.
+    """
+    if tu < tv:
+        j += sj
+        return tu, tu + dtu, tv, i, j, c + cu, nb.uint64(j) >= uw
+    i += si
+    return tv, tu, tv + dtv, i, j, c + cv, nb.uint64(i) >= uh
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _tail_prefix(buf, lane, off, n, c_last, j):  # type: ignore[no-untyped-def]
+    """:func:`_prefix_ext` on the interleaved buffer of :func:`evaluate_fsmi_rays`."""
+    if j <= 0:
+        return 0.0
+    if j <= n + 1:
+        return buf[4 * (off + j) + lane + 1]
+    return buf[4 * (off + n + 1) + lane + 1] + (j - n - 1) * c_last
 
 
 @nb.njit(cache=True, nogil=True)
-def _window_mi_pair(pa, da, na, ca, pb, db, nb_, cb, half_window):  # type: ignore[no-untyped-def]
-    """Two :func:`window_mi` calls in one loop: each sum in its own order, chains overlapped."""
-    ta = 0.0
-    tb = 0.0
-    common = min(na, nb_) + 1
-    for k in range(1, common + 1):
-        ta += _window_term(pa, da, na, ca, half_window, k)
-        tb += _window_term(pb, db, nb_, cb, half_window, k)
-    for k in range(common + 1, na + 2):
-        ta += _window_term(pa, da, na, ca, half_window, k)
-    for k in range(common + 1, nb_ + 2):
-        tb += _window_term(pb, db, nb_, cb, half_window, k)
-    w = 2 * half_window + 1
-    return ta / w, tb / w
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
-def _fsmi_cell(feat, idx, q_col, d, free_sum, surv):  # type: ignore[no-untyped-def]
-    """One cell of an FSMI beam, as in :func:`evaluate_rays`: (d_k, free_sum, surv, p_k)."""
-    d = d + feat[idx, F_OCC] + free_sum
-    free_sum += feat[idx, F_FREE]
-    q = feat[idx, q_col]
-    return d, free_sum, surv * (1.0 - q), q * surv
+def _window_tail(buf, lane, off, n, x, f, s, total, h):  # type: ignore[no-untyped-def]
+    """The window terms k = n-h+1 .. n+1 of one ray (those that read D beyond cell n), added
+    in order to ``total``, the sum of terms 1 .. n-h; returns the ray's MI."""
+    buf[4 * (off + n + 1) + lane + 1] = x + f  # D_{n+1} = D_n + C_{n+1}
+    buf[4 * (off + n + 1) + lane] = s  # P(e_{n+1})
+    for k in range(max(1, n - h + 1), n + 2):
+        hi = _tail_prefix(buf, lane, off, n, f, k + h)
+        lo = _tail_prefix(buf, lane, off, n, f, k - h - 1)
+        total += buf[4 * (off + k) + lane] * (hi - lo)
+    return total / (2 * h + 1)
 
 
 @nb.njit(cache=True, nogil=True)
 def evaluate_fsmi_rays(
-    feat: np.ndarray,
+    tab: np.ndarray,
     height: int,
     width: int,
     positions_uv: np.ndarray,
@@ -292,75 +312,148 @@ def evaluate_fsmi_rays(
     dir_v: np.ndarray,
     max_t: float,
     windows: np.ndarray,
-    q_col: int,
     half_window: int,
     out: np.ndarray,
 ) -> int:
-    """:func:`evaluate_rays` for one FSMI metric alone (I_m: q_col F_Q_CUR, PI_m: F_Q_PRED).
+    """:func:`evaluate_rays` for one FSMI metric alone (I_m or PI_m, by the table's q column).
 
-    out: (P, n_yaws) float64. Bit for bit the values of :func:`evaluate_rays` (a test checks):
-    every ray's sums take the same operations in the same order. Rays go two at a time
-    (:func:`traverse_pair`, then both rays' prefix sums and survival products in one loop),
-    so that the two rays' dependency chains overlap instead of running back to back.
+    tab: (height*width*T_STRIDE,) float64, per cell f(delta_occ, r), f(delta_free, r), q
+    (``scoring._fsmi_table``); out: (P, n_yaws) float64. Bit for bit the values and visits of
+    :func:`evaluate_rays` (tests check): every ray's sums take the same operations in the same
+    order. What differs is where the work goes:
+
+    - the traversal, the prefix sums D, the survival products and the window sum run in one
+      loop, two rays in lockstep so that their dependency chains overlap; the window term of
+      cell k - H is added as soon as D_k is known (it reads D_k and D_{k-2H-1}), so that no
+      pass over stored cells or sums is left but the H + 1 terms that read past the last cell;
+    - a traversal step moves a flat table offset and tests only the coordinate it moved, with
+      one unsigned comparison; tables and buffers are indexed unsigned (no negative-index
+      wraparound code); the three values a cell needs are adjacent in ``tab``;
+    - D and P(e_k) of both rays live in one interleaved buffer (slot 4 * (2H+1+k): P_a, D_a,
+      P_b, D_b) whose first 2H+1 slots stay zero, so D_j = 0 for j <= 0 needs no test; the
+      loop's terms for cells k <= H (window index k - H <= 0, not in the sum) read P = 0
+      there: each is a zero (+0.0 or -0.0, D being finite) added to a sum that is still
+      +0.0, which leaves it +0.0.
     """
     n_rays = dir_u.shape[0]
     n_yaws, n_beams = windows.shape
+    h = half_window
     cap = max_cells(max_t)
-    cells_a = np.empty(cap, np.int64)
-    cells_b = np.empty(cap, np.int64)
-    p_a = np.empty(cap + 2)
-    p_b = np.empty(cap + 2)
-    d_a = np.empty(cap + 2)
-    d_b = np.empty(cap + 2)
+    off = 2 * h + 1
+    buf = np.zeros(4 * (off + cap + 2))
     ray_val = np.zeros(n_rays)
+    uh = nb.uint64(height)
+    uw = nb.uint64(width)
     visits = 0
     for pos in range(positions_uv.shape[0]):
         u0 = positions_uv[pos, 0]
         v0 = positions_uv[pos, 1]
         for ray_a in range(0, n_rays, 2):
-            ray_b = ray_a + 1
-            if ray_b < n_rays:
-                m_a, m_b = traverse_pair(
-                    u0, v0, dir_u[ray_a], dir_v[ray_a], dir_u[ray_b], dir_v[ray_b],
-                    max_t, height, width, cells_a, cells_b,
-                )  # fmt: skip
-            else:
-                m_a, m_b = traverse_pair(
-                    u0, v0, dir_u[ray_a], dir_v[ray_a], dir_u[ray_a], dir_v[ray_a],
-                    max_t, height, width, cells_a, cells_b,
-                )  # fmt: skip
-                m_b = 0
-            n_a = m_a - 1 if m_a > 0 else 0  # beam cells 1..n; index 0 is the sensor
-            n_b = m_b - 1 if m_b > 0 else 0
-            visits += n_a + n_b
-            xa, fa, sa = 0.0, 0.0, 1.0
-            xb, fb, sb = 0.0, 0.0, 1.0
-            d_a[0] = 0.0
-            d_b[0] = 0.0
-            common = min(n_a, n_b)
-            for k in range(1, common + 1):
-                xa, fa, sa, pk = _fsmi_cell(feat, cells_a[k], q_col, xa, fa, sa)
-                d_a[k] = xa
-                p_a[k] = pk
-                xb, fb, sb, pk = _fsmi_cell(feat, cells_b[k], q_col, xb, fb, sb)
-                d_b[k] = xb
-                p_b[k] = pk
-            for k in range(common + 1, n_a + 1):
-                xa, fa, sa, pk = _fsmi_cell(feat, cells_a[k], q_col, xa, fa, sa)
-                d_a[k] = xa
-                p_a[k] = pk
-            for k in range(common + 1, n_b + 1):
-                xb, fb, sb, pk = _fsmi_cell(feat, cells_b[k], q_col, xb, fb, sb)
-                d_b[k] = xb
-                p_b[k] = pk
-            d_a[n_a + 1] = d_a[n_a] + fa
-            p_a[n_a + 1] = sa
-            d_b[n_b + 1] = d_b[n_b] + fb
-            p_b[n_b + 1] = sb
-            va, vb = _window_mi_pair(p_a, d_a, n_a, fa, p_b, d_b, n_b, fb, half_window)
-            ray_val[ray_a] = va
-            if ray_b < n_rays:
-                ray_val[ray_b] = vb
+            ray_b = ray_a + 1 if ray_a + 1 < n_rays else ray_a  # an odd last ray: traced twice
+            i_a, j_a, si_a, sj_a, tu_a, tv_a, dtu_a, dtv_a = _start(
+                u0, v0, dir_u[ray_a], dir_v[ray_a]
+            )
+            i_b, j_b, si_b, sj_b, tu_b, tv_b, dtu_b, dtv_b = _start(
+                u0, v0, dir_u[ray_b], dir_v[ray_b]
+            )
+            live_a = not (i_a < 0 or j_a < 0 or i_a >= height or j_a >= width) and cap > 0
+            live_b = live_a
+            c_a = T_STRIDE * (i_a * width + j_a)  # table offset of the current cell
+            c_b = c_a
+            cu_a, cv_a = T_STRIDE * sj_a, T_STRIDE * si_a * width  # its moves per u / v step
+            cu_b, cv_b = T_STRIDE * sj_b, T_STRIDE * si_b * width
+            k_a = 0  # cells listed so far; the sensor's own cell is listed first, not used
+            k_b = 0
+            x_a, f_a, s_a, t_a = 0.0, 0.0, 1.0, 0.0  # D_k, free-gain sum, survival, window sum
+            x_b, f_b, s_b, t_b = 0.0, 0.0, 1.0, 0.0
+            if live_a:  # list the sensor's cell and step out of it
+                k_a = k_b = 1
+                t, tu_a, tv_a, i_a, j_a, c_a, gone = _dda_step(
+                    tu_a, tv_a, dtu_a, dtv_a, i_a, j_a, si_a, sj_a, c_a, cu_a, cv_a, uh, uw
+                )
+                live_a = not (t >= max_t or gone or k_a >= cap)
+                t, tu_b, tv_b, i_b, j_b, c_b, gone = _dda_step(
+                    tu_b, tv_b, dtu_b, dtv_b, i_b, j_b, si_b, sj_b, c_b, cu_b, cv_b, uh, uw
+                )
+                live_b = not (t >= max_t or gone or k_b >= cap)
+            while live_a and live_b:  # both rays, then the one still live alone
+                x_a, f_a, s_a, p = _fsmi_update(
+                    x_a,
+                    f_a,
+                    s_a,
+                    tab[nb.uint64(c_a)],
+                    tab[nb.uint64(c_a + T_FREE)],
+                    tab[nb.uint64(c_a + T_Q)],
+                )
+                slot = 4 * (off + k_a)
+                buf[nb.uint64(slot)] = p
+                buf[nb.uint64(slot + 1)] = x_a
+                t_a += buf[nb.uint64(slot - 4 * h)] * (x_a - buf[nb.uint64(slot - 4 * off + 1)])
+                x_b, f_b, s_b, p = _fsmi_update(
+                    x_b,
+                    f_b,
+                    s_b,
+                    tab[nb.uint64(c_b)],
+                    tab[nb.uint64(c_b + T_FREE)],
+                    tab[nb.uint64(c_b + T_Q)],
+                )
+                slot = 4 * (off + k_b) + 2
+                buf[nb.uint64(slot)] = p
+                buf[nb.uint64(slot + 1)] = x_b
+                t_b += buf[nb.uint64(slot - 4 * h)] * (x_b - buf[nb.uint64(slot - 4 * off + 1)])
+                k_a += 1
+                k_b += 1
+                t, tu_a, tv_a, i_a, j_a, c_a, gone = _dda_step(
+                    tu_a, tv_a, dtu_a, dtv_a, i_a, j_a, si_a, sj_a, c_a, cu_a, cv_a, uh, uw
+                )
+                live_a = not (t >= max_t or gone or k_a >= cap)
+                t, tu_b, tv_b, i_b, j_b, c_b, gone = _dda_step(
+                    tu_b, tv_b, dtu_b, dtv_b, i_b, j_b, si_b, sj_b, c_b, cu_b, cv_b, uh, uw
+                )
+                live_b = not (t >= max_t or gone or k_b >= cap)
+            while live_a:
+                x_a, f_a, s_a, p = _fsmi_update(
+                    x_a,
+                    f_a,
+                    s_a,
+                    tab[nb.uint64(c_a)],
+                    tab[nb.uint64(c_a + T_FREE)],
+                    tab[nb.uint64(c_a + T_Q)],
+                )
+                slot = 4 * (off + k_a)
+                buf[nb.uint64(slot)] = p
+                buf[nb.uint64(slot + 1)] = x_a
+                t_a += buf[nb.uint64(slot - 4 * h)] * (x_a - buf[nb.uint64(slot - 4 * off + 1)])
+                k_a += 1
+                t, tu_a, tv_a, i_a, j_a, c_a, gone = _dda_step(
+                    tu_a, tv_a, dtu_a, dtv_a, i_a, j_a, si_a, sj_a, c_a, cu_a, cv_a, uh, uw
+                )
+                live_a = not (t >= max_t or gone or k_a >= cap)
+            while live_b:
+                x_b, f_b, s_b, p = _fsmi_update(
+                    x_b,
+                    f_b,
+                    s_b,
+                    tab[nb.uint64(c_b)],
+                    tab[nb.uint64(c_b + T_FREE)],
+                    tab[nb.uint64(c_b + T_Q)],
+                )
+                slot = 4 * (off + k_b) + 2
+                buf[nb.uint64(slot)] = p
+                buf[nb.uint64(slot + 1)] = x_b
+                t_b += buf[nb.uint64(slot - 4 * h)] * (x_b - buf[nb.uint64(slot - 4 * off + 1)])
+                k_b += 1
+                t, tu_b, tv_b, i_b, j_b, c_b, gone = _dda_step(
+                    tu_b, tv_b, dtu_b, dtv_b, i_b, j_b, si_b, sj_b, c_b, cu_b, cv_b, uh, uw
+                )
+                live_b = not (t >= max_t or gone or k_b >= cap)
+            n_a = k_a - 1 if k_a > 0 else 0  # beam cells 1..n
+            n_b = k_b - 1 if k_b > 0 else 0
+            ray_val[ray_a] = _window_tail(buf, 0, off, n_a, x_a, f_a, s_a, t_a, h)
+            visits += n_a
+            if ray_b != ray_a:
+                ray_val[ray_b] = _window_tail(buf, 2, off, n_b, x_b, f_b, s_b, t_b, h)
+                visits += n_b
         for yaw in range(n_yaws):
             acc = 0.0
             for b in range(n_beams):

@@ -261,12 +261,37 @@ def _feature_table(layers: MapLayers, model: BeamModel, specs: Sequence[MetricSp
     if layers.pred_var is not None:
         feat[:, K.F_VAR] = layers.pred_var.ravel()
     if any(_needs_fsmi_columns(spec) for spec in specs):
-        o = np.clip(layers.prob.ravel(), K.P_CLAMP, 1.0 - K.P_CLAMP)
-        r = o / (1.0 - o)
-        feat[:, K.F_Q_CUR] = o
-        for col, delta in ((K.F_OCC, model.delta_occ), (K.F_FREE, model.delta_free)):
-            feat[:, col] = np.log((r + 1.0) / (r + 1.0 / delta)) - np.log(delta) / (r * delta + 1.0)
+        feat[:, K.F_Q_CUR], feat[:, K.F_OCC], feat[:, K.F_FREE] = _fsmi_terms(layers, model)
     return feat
+
+
+def _fsmi_terms(layers: MapLayers, model: BeamModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(H*W,) float64 each: the clamped o, f(delta_occ, r) and f(delta_free, r) of every cell."""
+    o = np.clip(layers.prob.ravel(), K.P_CLAMP, 1.0 - K.P_CLAMP)
+    r = o / (1.0 - o)
+    occ, free = (
+        np.log((r + 1.0) / (r + 1.0 / delta)) - np.log(delta) / (r * delta + 1.0)
+        for delta in (model.delta_occ, model.delta_free)
+    )
+    return o, occ, free
+
+
+def _fsmi_table(layers: MapLayers, model: BeamModel, slot: int) -> np.ndarray:
+    """(H*W*T_STRIDE,) float64, the flat per-cell table of :func:`K.evaluate_fsmi_rays`.
+
+    The values of the feature table's F_OCC, F_FREE and F_Q_CUR (I_m) or F_Q_PRED (PI_m)
+    columns, from the same expressions.
+    """
+    o, occ, free = _fsmi_terms(layers, model)
+    tab = np.empty((o.shape[0], K.T_STRIDE))
+    tab[:, K.T_OCC] = occ
+    tab[:, K.T_FREE] = free
+    if slot == K.S_I_M:
+        tab[:, K.T_Q] = o
+    else:
+        assert layers.pred_prob is not None
+        tab[:, K.T_Q] = np.clip(layers.pred_prob.ravel(), K.P_CLAMP, 1.0 - K.P_CLAMP)
+    return tab.reshape(-1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -291,8 +316,8 @@ def evaluate_positions_counted(
     """:func:`evaluate_positions` with counters; ``reuse=False`` forces per-yaw casting.
 
     The counters are those of the fused pass of the shipped metrics. ``paired=False`` keeps
-    I_m or PI_m alone on the general kernel instead of the paired one (the same values bit for
-    bit; tests compare them).
+    I_m or PI_m alone on the general kernel instead of their own one
+    (:func:`K.evaluate_fsmi_rays`; the same values bit for bit, tests compare them).
     """
     specs = _specs(layers, metrics)
     positions = np.ascontiguousarray(positions_uv, dtype=np.float64).reshape(-1, 2)
@@ -304,7 +329,13 @@ def evaluate_positions_counted(
     rays = 0
     plan = ray_plan(model, reuse=reuse)
     if (fused or own) and n_pos:
-        feat = _feature_table(layers, model, [*fused, *(spec for spec, _ in own)])
+        slots = [spec.kernel_slot for spec in fused]
+        # One FSMI metric alone (an I_m or PI_m run): the kernel of that metric alone, on its
+        # own compact table, the same values bit for bit.
+        fsmi_alone = paired and slots in ([K.S_I_M], [K.S_PI_M])
+        feat = np.zeros((0, K.N_FEATURES))
+        if own or not fsmi_alone:
+            feat = _feature_table(layers, model, [*fused, *(spec for spec, _ in own)])
         height, width = layers.prob.shape
         dir_u, dir_v = np.cos(plan.angles_rad), np.sin(plan.angles_rad)
         max_t = float(model.max_range_cells)
@@ -313,15 +344,12 @@ def evaluate_positions_counted(
             for spec in fused:
                 want[spec.kernel_slot] = True
             out = np.zeros((K.N_SLOTS, n_pos, model.n_yaws))
-            slots = [spec.kernel_slot for spec in fused]
-            if paired and slots in ([K.S_I_M], [K.S_PI_M]):
-                # One FSMI metric alone (an I_m or PI_m run): the two-rays-at-a-time kernel,
-                # the same values bit for bit.
-                q_col = K.F_Q_CUR if slots[0] == K.S_I_M else K.F_Q_PRED
+            if fsmi_alone:
+                assert slots[0] is not None
                 visits = int(
                     K.evaluate_fsmi_rays(
-                        feat, height, width, positions, dir_u, dir_v, max_t, plan.windows,
-                        q_col, int(model.half_window), out[slots[0]],
+                        _fsmi_table(layers, model, slots[0]), height, width, positions, dir_u,
+                        dir_v, max_t, plan.windows, int(model.half_window), out[slots[0]],
                     )
                 )  # fmt: skip
             else:
