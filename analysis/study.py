@@ -268,6 +268,55 @@ def axis_markdown(
     return [*lines, ""]
 
 
+def plot_differences(tests: pl.DataFrame, title: str) -> Any:
+    """Forest plot: per environment (a panel), PI_m's mean paired difference to each method at
+    each axis value with its bootstrap 95% interval; filled markers are significant after Holm.
+    Right of zero: PI_m faster."""
+    from analysis.figures import pyplot
+
+    plt = pyplot()
+    envs = sorted(set(tests["env"]))
+    values = sorted(set(tests["value"]))
+    methods = [m for m in STUDY_METHODS if m in set(tests["method"])]
+    rows = [(m, v) for m in methods for v in values]
+    import textwrap
+
+    fig_width = 2.2 * len(envs) + 1.4
+    chars = int(fig_width * 14)  # characters that fit in a line at the title's font size
+    note = "filled: significant after Holm; right of 0: PI_m faster"
+    heading = [*textwrap.wrap(title, chars), *textwrap.wrap(note, chars)]
+    fig, axes = plt.subplots(
+        1,
+        len(envs),
+        figsize=(fig_width, 0.2 * len(rows) + 1.0 + 0.16 * len(heading)),
+        sharey=True,
+    )
+    axes = [axes] if len(envs) == 1 else list(axes)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, env in zip(axes, envs, strict=True):
+        sub = tests.filter(pl.col("env") == env)
+        for y, (m, v) in enumerate(rows):
+            hit = sub.filter((pl.col("method") == m) & (pl.col("value") == v))
+            if hit.is_empty():
+                continue
+            r = hit.row(0, named=True)
+            c = colours[values.index(v) % len(colours)]
+            ax.plot([r["ci_low_s"], r["ci_high_s"]], [y, y], color=c, lw=1)
+            ax.plot(
+                r["mean_diff_s"], y, "o", ms=3.5, color=c,
+                markerfacecolor=c if r["significant"] else "white",
+            )  # fmt: skip
+        ax.axvline(0.0, color="0.5", lw=0.6)
+        ax.set_title(env if len(env) <= 12 else env[:10] + "..")
+        ax.set_xlabel("t(method) - t(PI_m) [s]")
+        ax.invert_yaxis()
+    axes[0].set_yticks(range(len(rows)))
+    axes[0].set_yticklabels([m if len(values) == 1 else f"{m}  {v}" for m, v in rows])
+    fig.suptitle("\n".join(heading))
+    fig.tight_layout()
+    return fig
+
+
 def free_area_m2(frame: pl.DataFrame) -> dict[str, float]:
     """Free area of each run's floor plan (ground-truth raster at its resolution), by env."""
     from explorer.paths import resolve_data_path
@@ -340,6 +389,14 @@ def study_report(
                 path = Path(f"{stem}_{name}.csv")
                 write_atomic(path, table.write_csv())
                 written.append(path)
+            if not tests.is_empty():
+                from analysis.figures import pyplot, save_figure
+
+                fig = plot_differences(tests, f"{axis.title}: {CRITERIA[criterion]}")
+                for suffix in (".png", ".svg"):
+                    written.append(save_figure(fig, stem.with_suffix(suffix), overwrite=True))
+                pyplot().close(fig)
+                lines += [f"![{axis.name}, {CRITERIA[criterion]}]({stem.name}.png)", ""]
     md = out / "sensitivity_results.md"
     write_atomic(md, "\n".join(lines) + "\n")
     return [md, *written]
