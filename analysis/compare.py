@@ -17,8 +17,6 @@ highest utility ``value * exp(-lambda * path cost)``. From these:
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import polars as pl
 
@@ -86,38 +84,70 @@ def agreement(chosen: pl.DataFrame) -> pl.DataFrame:
     )
 
 
-def _tau_b(x: np.ndarray, y: np.ndarray) -> float:
-    from scipy.stats import kendalltau
+def _step_correlations(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Kendall's tau-b, Spearman's rho and "defined" of every metric pair of one step.
 
-    if np.ptp(x) == 0 or np.ptp(y) == 0:
-        return math.nan
-    return float(kendalltau(x, y).statistic)
+    ``values``: (M, V). tau-b from the signs of all V (V - 1) / 2 viewpoint pairs at once:
+    (concordant - discordant) / sqrt(untied in a) / sqrt(untied in b), scipy's formula on the
+    same integer counts; rho: Pearson's r of the average ranks. Defined where neither metric
+    is constant over the step's viewpoints.
+    """
+    from scipy.stats import rankdata
+
+    n_v = values.shape[1]
+    i, j = np.triu_indices(n_v, 1)
+    signs = np.sign(values[:, j] - values[:, i])  # (M, P), exact in {-1, 0, 1}
+    untied = np.count_nonzero(signs, axis=1).astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = (signs @ signs.T) / np.sqrt(untied)[:, None] / np.sqrt(untied)[None, :]
+        rho = np.corrcoef(rankdata(values, axis=1))
+    defined = np.ptp(values, axis=1) != 0
+    return np.clip(tau, -1.0, 1.0), np.atleast_2d(rho), defined[:, None] & defined[None, :]
 
 
 def rank_correlations(vp: pl.DataFrame) -> pl.DataFrame:
     """Long (metric_a, metric_b, kendall_tau, spearman_rho, steps): means over the steps where
-    the pair is defined (at least 3 viewpoints, neither metric constant)."""
-    from scipy.stats import rankdata
-
+    the pair is defined (at least 3 viewpoints scored by every metric of the step, neither
+    metric constant)."""
     sums: dict[tuple[str, str], list[float]] = {}
-    for _, step in vp.sort("viewpoint").group_by("log", "step", maintain_order=True):
-        table = step.pivot(on="metric", index="viewpoint", values="value").drop("viewpoint")
-        if table.height < 3:
+    vp = vp.sort("log", "step", "viewpoint", "metric")
+    groups = (
+        vp.with_row_index("_row")
+        .group_by("log", "step", maintain_order=True)
+        .agg(
+            pl.col("_row").first().alias("start"),
+            pl.len().alias("rows"),
+            pl.col("viewpoint").n_unique().alias("viewpoints"),
+            pl.col("metric").unique().sort().alias("metrics"),
+        )
+    )
+    all_values = vp["value"].to_numpy()
+    for start, n_rows, n_v, names, *_ in groups.select(
+        "start", "rows", "viewpoints", "metrics"
+    ).iter_rows():
+        if n_v < 3:
             continue
-        names = table.columns
-        values = table.to_numpy().T  # (M, V)
-        ranks = rankdata(values, axis=1)
-        for i, a in enumerate(names):
-            for j, b in enumerate(names):
-                if j < i:
+        if n_rows == n_v * len(names):  # every viewpoint has every metric (rows: viewpoint-major)
+            values = all_values[start : start + n_rows].reshape(n_v, len(names)).T
+        else:
+            table = (
+                vp.slice(start, n_rows)
+                .pivot(on="metric", index="viewpoint", values="value")
+                .drop("viewpoint")
+            )
+            names = table.columns
+            values = table.to_numpy().T  # (M, V)
+            values = values[:, np.isfinite(values).all(axis=0)]  # viewpoints every metric scored
+            if values.shape[1] < 3:
+                continue
+        tau, rho, defined = _step_correlations(values)
+        for a_i, a in enumerate(names):
+            for b_i in range(a_i, len(names)):
+                if not defined[a_i, b_i]:
                     continue
-                if np.ptp(values[i]) == 0 or np.ptp(values[j]) == 0:
-                    continue
-                rho = float(np.corrcoef(ranks[i], ranks[j])[0, 1])
-                tau = 1.0 if i == j else _tau_b(values[i], values[j])
-                acc = sums.setdefault((a, b), [0.0, 0.0, 0.0])
-                acc[0] += tau
-                acc[1] += rho
+                acc = sums.setdefault((a, names[b_i]), [0.0, 0.0, 0.0])
+                acc[0] += 1.0 if a_i == b_i else float(tau[a_i, b_i])
+                acc[1] += float(rho[a_i, b_i])
                 acc[2] += 1
     rows = []
     for (a, b), (tau, rho, n) in sums.items():

@@ -116,3 +116,40 @@ def test_rank_correlations_per_step() -> None:
     assert ab["kendall_tau"] == pytest.approx(kendalltau(a, b).statistic)
     assert ab["spearman_rho"] == pytest.approx(spearmanr(a, b).statistic)
     assert ab["steps"] == 1
+
+
+def test_rank_correlations_match_scipy_on_many_steps() -> None:
+    """The vectorised per-step tau-b and rho equal scipy's, with ties, constant metrics and
+    steps of different sizes (the fast reshape path and the pivot fallback)."""
+    from scipy.stats import kendalltau, spearmanr
+
+    rng = np.random.default_rng(3)
+    rows = []
+    expected: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    for step in range(6):
+        n_v = 3 + step
+        vals = {
+            "A": rng.integers(0, 4, n_v).astype(float),  # ties
+            "B": rng.normal(size=n_v),
+            "C": np.full(n_v, 2.0) if step == 2 else rng.normal(size=n_v),  # constant once
+        }
+        missing_c = step == 4  # C not scored at one viewpoint: the pivot fallback
+        for m, v in vals.items():
+            for k in range(n_v):
+                if missing_c and m == "C" and k == 0:
+                    continue
+                rows.append({"log": "x", "step": step, "viewpoint": k, "metric": m, "value": v[k]})
+        for a, b in (("A", "B"), ("A", "C"), ("B", "C")):
+            x, y = vals[a], vals[b]
+            if missing_c:  # only the viewpoints every metric scored
+                x, y = x[1:], y[1:]
+            if np.ptp(x) == 0 or np.ptp(y) == 0:
+                continue
+            tau, rho = kendalltau(x, y).statistic, spearmanr(x, y).statistic
+            expected.setdefault((a, b), []).append((tau, rho))
+    ranks = compare.rank_correlations(pl.DataFrame(rows))
+    for (a, b), got in expected.items():
+        row = ranks.filter((pl.col("metric_a") == a) & (pl.col("metric_b") == b)).row(0, named=True)
+        assert row["steps"] == len(got)
+        assert row["kendall_tau"] == pytest.approx(np.mean([t for t, _ in got]), abs=1e-12)
+        assert row["spearman_rho"] == pytest.approx(np.mean([r for _, r in got]), abs=1e-12)
