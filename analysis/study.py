@@ -33,7 +33,7 @@ import polars as pl
 
 from analysis import stats
 from analysis.aggregate import method_order, select_runs
-from analysis.loading import find_logs, load_frames, warn
+from analysis.loading import find_logs, load_runs, warn
 from analysis.tables import write_atomic
 from explorer.errors import InputError
 
@@ -358,6 +358,7 @@ def study_report(
         "",
     ]
     written: list[Path] = []
+    summary: list[str] = []
     logs_by_folder = {
         folder: find_logs(study_dir / folder) if (study_dir / folder).is_dir() else []
         for folder in {f for a in chosen for f in a.folders}
@@ -369,8 +370,8 @@ def study_report(
             lines += ["Not run.", ""]
             continue
         logs = [p for f in axis.folders for p in logs_by_folder[f]]
-        frames = load_frames(logs, cache_dir=cache_dir, progress=progress, on_warning=on_warning)
-        frame = axis_frame(frames.runs, axis, on_warning=on_warning)
+        runs = load_runs(logs, cache_dir=cache_dir, progress=progress, on_warning=on_warning)
+        frame = axis_frame(runs, axis, on_warning=on_warning)
         if axis.name == "size" and not frame.is_empty():
             areas = free_area_m2(frame)
             lines += [
@@ -384,6 +385,12 @@ def study_report(
             tests = cell_tests(frame, criterion)
             verdict = verdicts(cells, tests)
             lines += axis_markdown(axis, criterion, cells, tests, verdict)
+            for v in verdict.iter_rows(named=True):
+                summary.append(
+                    f"| {axis.name} | {CRITERIA[criterion]} | {v['value']} | {v['env']} | "
+                    f"{v['fastest']} | {'yes' if v['pi_m_fastest'] else 'no'} | "
+                    f"{v['pi_m_faster_than'] or '-'} | {v['pi_m_slower_than'] or '-'} |"
+                )
             stem = out / f"sensitivity_{axis.name}_{criterion.removesuffix('_s')}"
             for name, table in (("cells", cells), ("tests", tests), ("verdicts", verdict)):
                 path = Path(f"{stem}_{name}.csv")
@@ -397,6 +404,23 @@ def study_report(
                     written.append(save_figure(fig, stem.with_suffix(suffix), overwrite=True))
                 pyplot().close(fig)
                 lines += [f"![{axis.name}, {CRITERIA[criterion]}]({stem.name}.png)", ""]
+    if summary:
+        head = lines[:4]
+        lines = [
+            *head,
+            "## Summary",
+            "",
+            "Per axis value and environment: the fastest method (lowest mean), and the methods "
+            "PI_m is significantly faster / slower than (paired Wilcoxon, Holm-corrected within "
+            "the value and environment, alpha = 0.05). Details per axis below.",
+            "",
+            "| axis | criterion | value | env | fastest | PI_m fastest | PI_m sig. faster than "
+            "| PI_m sig. slower than |",
+            "|---|---|---|---|---|---|---|---|",
+            *summary,
+            "",
+            *lines[4:],
+        ]
     md = out / "sensitivity_results.md"
     write_atomic(md, "\n".join(lines) + "\n")
     return [md, *written]

@@ -156,3 +156,42 @@ def test_study_report_marks_axes_without_runs_as_not_run(tmp_path: Path) -> None
     files = study_report(tmp_path / "study", tmp_path / "out", cache_dir=tmp_path / "cache")
     text = files[0].read_text()
     assert text.count("Not run.") == len(AXES)
+
+
+def test_study_command_on_real_logs(tmp_path: Path) -> None:
+    """End to end on the committed sweep fixture (7 methods x seeds 0-2 on two_rooms, laid out
+    as a study's headline folder): the criterion axis and Table II beside the paper's."""
+    import shutil
+
+    root = Path(__file__).resolve().parents[1]
+    shutil.copytree(root / "datasets/sweep_fixture", tmp_path / "study/headline")
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "explog",
+            "study",
+            str(tmp_path / "study"),
+            "--out",
+            str(out),
+            "--axes",
+            "criterion,lambda",
+            "--cache-dir",
+            str(tmp_path / "cache"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    text = (out / "sensitivity_results.md").read_text()
+    assert "## 1. lambda (planner.distance_weight_per_m)\n\nNot run." in text
+    assert "| criterion | time to 99% coverage | - | two_rooms |" in text
+    cells = pl.read_csv(out / "sensitivity_criterion_exploration_time_cells.csv")
+    assert set(cells["method"]) == {"I_n", "I_v", "I_m", "PI_v", "PI_m"}
+    assert (cells["n"] == 3).all()
+    assert (out / "sensitivity_criterion_time_to_95.png").is_file()
+    assert (out / "sensitivity_criterion_time_to_95.svg").is_file()
+    beside = (out / "table2_beside_paper.md").read_text()
+    assert "| two_rooms | PI_var1 | - | - |" in beside  # no paper row for this plan

@@ -173,12 +173,12 @@ def study_command(
 
 def _beside_paper(headline: Path, out: Path, cache_dir: Path | None) -> Path:
     from analysis.aggregate import exploration_table, select_runs
-    from analysis.loading import find_logs, load_frames
+    from analysis.loading import find_logs, load_runs
     from analysis.paper import rank_agreement, table2_beside_paper
     from analysis.tables import write_atomic
 
-    frames = load_frames(find_logs(headline), cache_dir=cache_dir, progress=False)
-    table = exploration_table(select_runs(frames.runs).counted)
+    runs = load_runs(find_logs(headline), cache_dir=cache_dir, progress=False)
+    table = exploration_table(select_runs(runs).counted)
     agree = rank_agreement(table)
     lines = [
         "# Table II beside the paper's",
