@@ -309,7 +309,7 @@ def plot_differences(tests: pl.DataFrame, title: str) -> Any:
         ax.axvline(0.0, color="0.5", lw=0.6)
         ax.set_title(env if len(env) <= 12 else env[:10] + "..")
         ax.set_xlabel("t(method) - t(PI_m) [s]")
-        ax.invert_yaxis()
+    axes[0].invert_yaxis()  # shared: once, for every panel (first row on top)
     axes[0].set_yticks(range(len(rows)))
     axes[0].set_yticklabels([m if len(values) == 1 else f"{m}  {v}" for m, v in rows])
     fig.suptitle("\n".join(heading))
