@@ -140,14 +140,14 @@ def rank_correlations(vp: pl.DataFrame) -> pl.DataFrame:
             values = values[:, np.isfinite(values).all(axis=0)]  # viewpoints every metric scored
             if values.shape[1] < 3:
                 continue
-        tau, rho, defined = _step_correlations(values)
+        taus, rhos, defined = _step_correlations(values)
         for a_i, a in enumerate(names):
             for b_i in range(a_i, len(names)):
                 if not defined[a_i, b_i]:
                     continue
                 acc = sums.setdefault((a, names[b_i]), [0.0, 0.0, 0.0])
-                acc[0] += 1.0 if a_i == b_i else float(tau[a_i, b_i])
-                acc[1] += float(rho[a_i, b_i])
+                acc[0] += 1.0 if a_i == b_i else float(taus[a_i, b_i])
+                acc[1] += float(rhos[a_i, b_i])
                 acc[2] += 1
     rows = []
     for (a, b), (tau, rho, n) in sums.items():
