@@ -1,7 +1,7 @@
 """The paper's published numbers, for tables that put ours beside them.
 
 Table II of the paper (exploration time in s, mean (std) over 10 trials, per environment and
-method) and its Table I (map prediction on its own test set, latency on an RTX 3090). Our
+method); its Table I is ``explorer.training.evaluate.PAPER_TABLE_I``. Our
 environments are procedurally generated stand-ins named env1-env4 after the paper's Env 1-4;
 they are not the paper's Gazebo worlds (docs/method.md section 2), so the pairing is by name.
 """
@@ -53,16 +53,6 @@ PAPER_TABLE2: dict[str, dict[str, tuple[float, float]]] = {
     },
 }
 """Table II of the paper: env -> method -> (mean, std) of the exploration time in s."""
-
-PAPER_TABLE1 = {
-    "accuracy": 0.980,
-    "precision": 0.815,
-    "recall": 0.554,
-    "f1": 0.636,
-    "iou": 0.518,
-    "latency_ms": 25.7,
-}
-"""Table I of the paper (its test set of 1,000 crops; latency of 10 MC passes, RTX 3090)."""
 
 
 def _rank(values: dict[str, float]) -> dict[str, int]:
