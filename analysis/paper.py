@@ -8,11 +8,10 @@ they are not the paper's Gazebo worlds (docs/method.md section 2), so the pairin
 
 from __future__ import annotations
 
-import math
-
 import polars as pl
 
-from analysis.aggregate import method_order
+from analysis.aggregate import exploration_table, method_order, select_runs
+from analysis.tables import fmt
 
 PAPER_TABLE2: dict[str, dict[str, tuple[float, float]]] = {
     "env1": {
@@ -92,7 +91,7 @@ def table2_beside_paper(table: pl.DataFrame) -> list[str]:
                         str(our_rank[m]),
                         f"{r['finished']}/{r['n']}",
                         *(
-                            "-" if r[c] is None or math.isnan(r[c]) else f"{r[c]:.1f}"
+                            fmt(r[c])
                             for c in ("t90_mean_s", "t95_mean_s", "t99_mean_s", "path_mean_m")
                         ),
                     ]
@@ -135,3 +134,33 @@ def rank_agreement(table: pl.DataFrame) -> pl.DataFrame:
             "our_fastest": pl.String,
         },
     )
+
+
+def beside_paper_markdown(runs: pl.DataFrame, source: str) -> str:
+    """``table2_beside_paper.md``: Table II beside the paper's and the ordering agreement, from
+    the headline runs (``source``: where they are, for the text)."""
+    table = exploration_table(select_runs(runs).counted)
+    agree = rank_agreement(table)
+    lines = [
+        "# Table II beside the paper's",
+        "",
+        f"Headline runs under `{source}`. Paper: its Table II (10 trials, Gazebo worlds). "
+        "Ours: mean (sample std) of the exploration time over the counted trials, "
+        "finished/n, mean times to 90/95/99% coverage and path length. Ranks: 1 = fastest "
+        "mean in that environment; **bold**: the fastest.",
+        "",
+        *table2_beside_paper(table),
+        "",
+        "Ordering of the methods, ours against the paper's (Kendall's tau-b of the means; 1: the "
+        "same order, -1: reversed):",
+        "",
+        "| env | methods | tau | paper fastest | our fastest |",
+        "|---|---|---|---|---|",
+        *(
+            f"| {r['env']} | {r['methods']} | {r['kendall_tau']:+.2f} | {r['paper_fastest']} "
+            f"| {r['our_fastest']} |"
+            for r in agree.iter_rows(named=True)
+        ),
+        "",
+    ]
+    return "\n".join(lines)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +35,8 @@ import polars as pl
 from analysis import stats
 from analysis.aggregate import method_order, select_runs
 from analysis.loading import find_logs, load_runs, warn
-from analysis.tables import write_atomic
+from analysis.paper import beside_paper_markdown
+from analysis.tables import fmt, write_atomic
 from explorer.errors import InputError
 
 STUDY_METHODS = ("I_n", "I_v", "I_m", "PI_v", "PI_m")
@@ -203,10 +205,6 @@ def verdicts(cells: pl.DataFrame, tests: pl.DataFrame) -> pl.DataFrame:
     )
 
 
-def _fmt(x: float | None, spec: str = ".1f") -> str:
-    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
-
-
 def _p(x: float) -> str:
     return "-" if math.isnan(x) else (f"{x:.3f}" if x >= 0.001 else f"{x:.1e}")
 
@@ -235,7 +233,7 @@ def axis_markdown(
                 row.append("not run")
                 continue
             c = hit.row(0, named=True)
-            text = f"{_fmt(c['mean_s'])} ({_fmt(c['std_s'])}) {c['finished']}/{c['n']}"
+            text = f"{fmt(c['mean_s'])} ({fmt(c['std_s'])}) {c['finished']}/{c['n']}"
             row.append(f"**{text}**" if m == v["fastest"] else text)
         row += [v["fastest"], "yes" if v["pi_m_fastest"] else "no"]
         lines.append("| " + " | ".join(row) + " |")
@@ -279,8 +277,6 @@ def plot_differences(tests: pl.DataFrame, title: str) -> Any:
     values = sorted(set(tests["value"]))
     methods = [m for m in STUDY_METHODS if m in set(tests["method"])]
     rows = [(m, v) for m in methods for v in values]
-    import textwrap
-
     fig_width = 2.2 * len(envs) + 1.4
     chars = int(fig_width * 14)  # characters that fit in a line at the title's font size
     note = "filled: significant after Holm; right of 0: PI_m faster"
@@ -341,11 +337,12 @@ def study_report(
     progress: bool = False,
     on_warning: Callable[[str], None] = warn,
 ) -> list[Path]:
-    """Write ``sensitivity_results.md`` and one CSV per axis and criterion into ``out``.
+    """Write ``sensitivity_results.md``, one CSV per axis and criterion and, where the study
+    has headline runs, ``table2_beside_paper.md`` into ``out``.
 
     ``study_dir`` holds the study's sub-folders (:data:`AXES`). An axis none of whose
     non-baseline folders holds a log is reported as not run. The house-size axis prints each
-    plan's free area.
+    plan's free area. Every log is read (or taken from the cache) once.
     """
     chosen = [a for a in AXES if axes is None or a.name in axes]
     out.mkdir(parents=True, exist_ok=True)
@@ -361,21 +358,27 @@ def study_report(
     summary: list[str] = []
     logs_by_folder = {
         folder: find_logs(study_dir / folder) if (study_dir / folder).is_dir() else []
-        for folder in {f for a in chosen for f in a.folders}
+        for folder in {"headline", *(f for a in chosen for f in a.folders)}
     }
+    all_runs = load_runs(
+        [p for logs in logs_by_folder.values() for p in logs],
+        cache_dir=cache_dir,
+        progress=progress,
+        on_warning=on_warning,
+    )
     for axis in chosen:
         lines += [f"## {axis.title}", ""]
         own = [f for f in axis.folders if f != "headline"] or ["headline"]
         if not any(logs_by_folder[f] for f in own):
             lines += ["Not run.", ""]
             continue
-        logs = [p for f in axis.folders for p in logs_by_folder[f]]
-        runs = load_runs(logs, cache_dir=cache_dir, progress=progress, on_warning=on_warning)
+        logs = [str(p) for f in axis.folders for p in logs_by_folder[f]]
+        runs = all_runs.filter(pl.col("log").is_in(logs))
         frame = axis_frame(runs, axis, on_warning=on_warning)
         if axis.name == "size" and not frame.is_empty():
             areas = free_area_m2(frame)
             lines += [
-                "Free area of each plan (ground-truth raster at 0.1 m): "
+                "Free area of each plan (ground-truth raster at the runs' resolution): "
                 + ", ".join(f"{env} {areas[env]:.0f} m2" for env in sorted(areas))
                 + ".",
                 "",
@@ -423,4 +426,12 @@ def study_report(
         ]
     md = out / "sensitivity_results.md"
     write_atomic(md, "\n".join(lines) + "\n")
+    if logs_by_folder["headline"]:
+        headline = [str(p) for p in logs_by_folder["headline"]]
+        beside = out / "table2_beside_paper.md"
+        source = str(study_dir / "headline")
+        write_atomic(
+            beside, beside_paper_markdown(all_runs.filter(pl.col("log").is_in(headline)), source)
+        )
+        written.append(beside)
     return [md, *written]

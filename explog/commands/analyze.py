@@ -165,43 +165,4 @@ def study_command(
     if not study.is_dir():
         raise InputError(f"no study folder {study}")
     files = study_report(study, out, axes=names, cache_dir=cache_dir)
-    headline = study / "headline"
-    if headline.is_dir():
-        files.append(_beside_paper(headline, out, cache_dir))
     print(f"wrote {len(files)} files to {out}; see {out / 'sensitivity_results.md'}")
-
-
-def _beside_paper(headline: Path, out: Path, cache_dir: Path | None) -> Path:
-    from analysis.aggregate import exploration_table, select_runs
-    from analysis.loading import find_logs, load_runs
-    from analysis.paper import rank_agreement, table2_beside_paper
-    from analysis.tables import write_atomic
-
-    runs = load_runs(find_logs(headline), cache_dir=cache_dir, progress=False)
-    table = exploration_table(select_runs(runs).counted)
-    agree = rank_agreement(table)
-    lines = [
-        "# Table II beside the paper's",
-        "",
-        f"Headline runs under `{headline}`. Paper: its Table II (10 trials, Gazebo worlds). "
-        "Ours: mean (sample std) of the exploration time over the counted trials, "
-        "finished/n, mean times to 90/95/99% coverage and path length. Ranks: 1 = fastest "
-        "mean in that environment; **bold**: the fastest.",
-        "",
-        *table2_beside_paper(table),
-        "",
-        "Ordering of the methods, ours against the paper's (Kendall's tau-b of the means; 1: the "
-        "same order, -1: reversed):",
-        "",
-        "| env | methods | tau | paper fastest | our fastest |",
-        "|---|---|---|---|---|",
-        *(
-            f"| {r['env']} | {r['methods']} | {r['kendall_tau']:+.2f} | {r['paper_fastest']} "
-            f"| {r['our_fastest']} |"
-            for r in agree.iter_rows(named=True)
-        ),
-        "",
-    ]
-    path = out / "table2_beside_paper.md"
-    write_atomic(path, "\n".join(lines))
-    return path
