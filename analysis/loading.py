@@ -131,6 +131,18 @@ def _corrupt_row(path: Path, sha: str, problem: str) -> pl.DataFrame:
     return pl.DataFrame([row], schema=fr.RUN_SCHEMA)
 
 
+def _finished(path: Path, seen: set[Path]) -> Path | None:
+    """The finished log of a listed ``X.mcap.partial`` that is gone (its writer renamed it to
+    ``X.mcap`` while the logs were being read), unless that one is listed too; else None."""
+    if not path.name.endswith(".mcap.partial"):
+        return None
+    done = path.with_suffix("")
+    if done in seen or not done.is_file():
+        return None
+    seen.add(done)
+    return done
+
+
 def load_frames(
     source: Source,
     kinds: Iterable[str] = KINDS,
@@ -153,8 +165,19 @@ def load_frames(
         from tqdm import tqdm
 
         iterator = tqdm(paths, desc="loading logs", unit="log", file=sys.stderr)
+    seen = set(paths)
     for path in iterator:
-        sha = file_sha256(path)
+        try:
+            sha = file_sha256(path)
+        except FileNotFoundError:
+            moved = _finished(path, seen)
+            if moved is None:
+                if path.name.endswith(".mcap.partial") and path.with_suffix("") in seen:
+                    continue  # finished meanwhile, and its finished log is listed too
+                on_warning(f"skipped {path}: removed while the logs were being read")
+                continue
+            path = moved
+            sha = file_sha256(path)
         entry = root / f"v{CACHE_VERSION}" / sha
         got: dict[str, pl.DataFrame] = {}
         if use_cache:
@@ -168,7 +191,14 @@ def load_frames(
         missing = [k for k in wanted if k not in got]
         if missing:
             try:
-                log = read_log(path)
+                try:
+                    log = read_log(path)
+                except FileNotFoundError:
+                    moved = _finished(path, seen)
+                    if moved is None:
+                        raise
+                    path, sha = moved, file_sha256(moved)
+                    log = read_log(path)
             except Exception as exc:  # an unreadable log is reported, never fatal
                 reason = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
                 on_warning(f"skipped {path}: {reason}")

@@ -123,3 +123,23 @@ def test_unreadable_log_is_skipped_with_one_warning(tmp_path) -> None:
 def test_cache_is_never_under_datasets(tmp_path) -> None:
     with pytest.raises(InputError, match="datasets"):
         analysis.load_runs(ALL, cache_dir=tmp_path / "datasets" / "cache")
+
+
+def test_a_log_renamed_or_removed_while_loading_is_followed_or_skipped(
+    tmp_path, monkeypatch
+) -> None:
+    from analysis import loading
+
+    shutil.copy(ALL, tmp_path / "done.mcap")  # its writer renamed done.mcap.partial
+    listed = [tmp_path / "done.mcap.partial", tmp_path / "gone.mcap"]
+    monkeypatch.setattr(loading, "find_logs", lambda source: listed)
+    warnings: list[str] = []
+    runs = loading.load_runs(tmp_path, use_cache=False, on_warning=warnings.append)
+    assert runs["log"].to_list() == [str(tmp_path / "done.mcap")]
+    assert runs["status"].to_list() == ["finished"]
+    assert len(warnings) == 1 and "gone.mcap: removed while the logs were being read" in warnings[0]
+    # A finished log that is listed as well is read once, not twice, and not warned about.
+    listed[1] = tmp_path / "done.mcap"
+    runs = loading.load_runs(tmp_path, use_cache=False, on_warning=warnings.append)
+    assert runs["log"].to_list() == [str(tmp_path / "done.mcap")]
+    assert len(warnings) == 1

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from explorer.config import PredictionConfig
-from explorer.prediction.fast import decode_fast
+from explorer.prediction.fast import decode_fast, encode_fast, max_pool_3x3_s2
 from explorer.prediction.infer import Predictor, dropout_generator
 from tests.prediction_helpers import random_map, tiny_model
 
@@ -53,6 +53,34 @@ def test_combined_phase_convolution_is_bit_identical_shipped_model() -> None:
         plain, fast = _decode_both(predictor, n_frontiers, step)
         assert float(plain.std()) > 0.0
         assert torch.equal(plain, fast)
+
+
+@pytest.mark.parametrize("shape", [(2, 3, 80, 80), (1, 1, 7, 9), (3, 2, 1, 2), (1, 4, 2, 1)])
+def test_separable_max_pool_is_bit_identical(shape: tuple[int, ...]) -> None:
+    gen = torch.Generator().manual_seed(sum(shape))
+    x = torch.randn(shape, generator=gen)
+    x[..., 0, 0] = -1e30  # a border value below every other: padding must not win
+    expected = torch.nn.functional.max_pool2d(x, 3, stride=2, padding=1)
+    got = max_pool_3x3_s2(x)
+    assert got.shape == expected.shape
+    assert torch.equal(got, expected)
+
+
+@pytest.mark.parametrize("which", ["tiny", "shipped"])
+def test_encoder_with_separable_pool_is_bit_identical(which: str) -> None:
+    if which == "tiny":
+        predictor = Predictor(tiny_model(96, seed=4))
+    else:
+        predictor = Predictor.load(ROOT / PredictionConfig().weights_path)
+    log_odds, observed = random_map((200, 230), seed=9)
+    centroids = np.array([[10.0, 20.0], [100.0, 115.0], [190.0, 226.0]])
+    x = predictor.inputs(log_odds, observed, centroids)
+    with torch.no_grad():
+        plain = predictor.model.encoder(x)
+    fast = encode_fast(predictor.model, x)
+    assert len(plain) == len(fast) == 5
+    for p, f in zip(plain, fast, strict=True):
+        assert torch.equal(p, f)
 
 
 def _random_layers(seed: int, shape: tuple[int, int]):  # type: ignore[no-untyped-def]

@@ -54,6 +54,11 @@ class StudyRun:
     cpu_s: float  # CPU time of the whole run (rollout + logging)
     decide_cpu_s: list[float]  # per decision step, CPU time of the decision's compute
     network_s: float  # total over the run
+    network_step_s: list[float]  # per decision step, the network's wall time (0 without one)
+    frontiers: list[int]  # per decision step, the number of frontiers
+    encoder_s: float  # the network's encoder passes, total over the run (wall)
+    decoder_s: float  # its MC-dropout decoder passes, total over the run (wall)
+    predicted_frontiers: int  # frontiers the network predicted over the run
     cache_hits: int | None  # predictor cache hits / lookups, None without a cache
     cache_lookups: int | None
     status: str
@@ -96,6 +101,7 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
 
     plan = load_plan(config.env_path)
     stats0 = _cache_stats(predictor)
+    net0 = _network_stats(predictor)
     steps: list[StepRecord] = []
     summary: RunSummary | None = None
     sim_s = 0.0
@@ -133,6 +139,7 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
     ends = [*arrivals[1:], t0 + wall_s]
     cycles = [b - a for a, b in zip(arrivals, ends, strict=True)]
     stats1 = _cache_stats(predictor)
+    net1 = _network_stats(predictor)
     hits = lookups = None
     if stats0 is not None and stats1 is not None:
         hits, lookups = stats1[0] - stats0[0], stats1[1] - stats0[1]
@@ -149,9 +156,101 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
         cpu_s=cpu_s,
         decide_cpu_s=decide_cpu,
         network_s=sum(s.timings_s.network_s or 0.0 for s in steps),
+        network_step_s=[s.timings_s.network_s or 0.0 for s in steps],
+        frontiers=[s.frontiers.count for s in steps],
+        encoder_s=net1[0] - net0[0],
+        decoder_s=net1[1] - net0[1],
+        predicted_frontiers=net1[2] - net0[2],
         cache_hits=hits,
         cache_lookups=lookups,
         status=str(summary.status) if summary is not None else "partial",
+    )
+
+
+def _network_stats(predictor: object | None) -> tuple[float, float, int]:
+    """(encoder s, decoder s, frontiers) so far, zeros for a predictor that does not count."""
+    stats = getattr(predictor, "network_stats", None)
+    if stats is None:
+        return (0.0, 0.0, 0)
+    got = stats()
+    return (got.encoder_s, got.decoder_s, got.frontiers)
+
+
+@dataclass(frozen=True)
+class NetworkBudget:
+    """What the 3x target leaves the network, against what it costs (one plan, wall times).
+
+    ``budget_step_s`` = 3 x I_m's median decision step - the median of PI_m's decision steps
+    less their network time: the network time a median PI_m step may have. Per frontier it is
+    divided by PI_m's median number of frontiers per step.
+    """
+
+    env: str
+    im_step_s: float
+    pim_outside_s: float  # median PI_m decision step less its network time
+    network_step_s: float  # median network time of a PI_m step
+    median_frontiers: float
+    encoder_per_frontier_s: float
+    decoder_per_frontier_s: float  # all n_s passes
+
+    @property
+    def budget_step_s(self) -> float:
+        return 3.0 * self.im_step_s - self.pim_outside_s
+
+    @property
+    def budget_per_frontier_s(self) -> float:
+        return self.budget_step_s / max(self.median_frontiers, 1.0)
+
+    @property
+    def per_frontier_s(self) -> float:
+        return self.encoder_per_frontier_s + self.decoder_per_frontier_s
+
+    @property
+    def over_budget(self) -> float | None:
+        """Measured network cost per frontier / budget per frontier (None: no budget left)."""
+        if self.budget_step_s <= 0:
+            return None
+        return self.per_frontier_s / self.budget_per_frontier_s
+
+    def format(self) -> str:
+        """Two lines: the budget, and the measured cost against it."""
+        budget = (
+            f"  {self.env}  budget: 3 x {self.im_step_s * 1e3:.1f} ms (I_m step) - "
+            f"{self.pim_outside_s * 1e3:.1f} ms (PI_m step outside the network) = "
+            f"{self.budget_step_s * 1e3:.1f} ms per step"
+        )
+        over = self.over_budget
+        if over is None:
+            budget += ": none left, even a free network misses the target"
+        else:
+            budget += (
+                f" = {self.budget_per_frontier_s * 1e3:.2f} ms per frontier "
+                f"({self.median_frontiers:g} frontiers per step)"
+            )
+        cost = (
+            f"        cost: {self.per_frontier_s * 1e3:.1f} ms per frontier (encoder "
+            f"{self.encoder_per_frontier_s * 1e3:.1f}, decoder passes "
+            f"{self.decoder_per_frontier_s * 1e3:.1f}), {self.network_step_s * 1e3:.1f} ms per step"
+        )
+        if over is not None:
+            enc = self.encoder_per_frontier_s / self.budget_per_frontier_s
+            cost += f": {over:.1f}x the budget (the encoder alone {enc:.1f}x)"
+        return budget + "\n" + cost
+
+
+def network_budget(pim: StudyRun, im: StudyRun) -> NetworkBudget | None:
+    """The :class:`NetworkBudget` of one plan's PI_m and I_m runs (None without network data)."""
+    if not pim.cycle_s or not im.cycle_s or pim.predicted_frontiers <= 0:
+        return None
+    outside = [c - n for c, n in zip(pim.cycle_s, pim.network_step_s, strict=True)]
+    return NetworkBudget(
+        env=pim.env,
+        im_step_s=im.median_step_s,
+        pim_outside_s=statistics.median(outside),
+        network_step_s=statistics.median(pim.network_step_s),
+        median_frontiers=float(statistics.median(pim.frontiers)),
+        encoder_per_frontier_s=pim.encoder_s / pim.predicted_frontiers,
+        decoder_per_frontier_s=pim.decoder_s / pim.predicted_frontiers,
     )
 
 
@@ -214,6 +313,19 @@ class StudyResult:
                 f" {pim.median_step_cpu_s:.4f} / {im.median_step_cpu_s:.4f} s = {ratio_cpu:.2f}x"
                 f"  (target <= 3x: {ok})"
             )
+        budgets = [
+            b
+            for env in sorted({r.env for r in self.runs})
+            if (pim := by.get((env, "PI_m"))) is not None
+            and (im := by.get((env, "I_m"))) is not None
+            and (b := network_budget(pim, im)) is not None
+        ]
+        if budgets:
+            lines.append(
+                "network budget of the 3x target (what a median PI_m step may spend on the "
+                "network):"
+            )
+            lines.extend(b.format() for b in budgets)
         est, est_cpu = self.headline_estimate_s(), self.headline_estimate_s(cpu=True)
         if est is None or est_cpu is None:
             lines.append(

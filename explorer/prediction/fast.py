@@ -16,6 +16,12 @@ Every step below is exact (equal to the plain forward pass up to float rounding)
    padding is applied only where a window reaches the image border.
 7. Frontiers are decoded in small chunks so that the working set stays in cache.
 
+The encoder (:func:`encode_fast`) is the model's own, except for its 3x3 stride-2 max pool:
+a maximum is exact in any order, so it is taken as a max over three rows and then three
+columns of strided views (-inf padding, as ``max_pool2d`` pads), about 7x faster on one
+core than ``max_pool2d`` (which computes indices on CPU even without gradients). A test
+checks it bit for bit against ``model.encoder``.
+
 Two pure rearrangements (``combined=True``, the default) make it cheaper without changing a
 bit (a test compares both settings bit for bit):
 
@@ -80,6 +86,36 @@ def fold_block(block: DecoderBlock) -> FoldedBlock:
         weight2=block.conv2.conv.weight * s2[:, None, None, None],
         bias2=t2,
     )
+
+
+def max_pool_3x3_s2(x: torch.Tensor) -> torch.Tensor:
+    """``F.max_pool2d(x, 3, stride=2, padding=1)`` exactly, as separable maxima of views."""
+    h, w = x.shape[-2:]
+    oh, ow = (h - 1) // 2 + 1, (w - 1) // 2 + 1
+    p = F.pad(x, (1, 1, 1, 1), value=float("-inf"))
+    rows = torch.maximum(
+        torch.maximum(p[..., 0 : 2 * oh - 1 : 2, :], p[..., 1 : 2 * oh : 2, :]),
+        p[..., 2 : 2 * oh + 1 : 2, :],
+    )
+    return torch.maximum(
+        torch.maximum(rows[..., 0 : 2 * ow - 1 : 2], rows[..., 1 : 2 * ow : 2]),
+        rows[..., 2 : 2 * ow + 1 : 2],
+    )
+
+
+@torch.no_grad()
+def encode_fast(model: UNet, x: torch.Tensor) -> list[torch.Tensor]:
+    """``model.encoder(x)`` bit for bit, with the max pool of :func:`max_pool_3x3_s2`."""
+    enc = model.encoder
+    pool = enc.pool
+    settings = (pool.kernel_size, pool.stride, pool.padding, pool.dilation, pool.ceil_mode)
+    assert settings == (3, 2, 1, 1, False), f"encode_fast assumes the 3x3/2 pool, got {settings}"
+    feats = [enc.stem(x)]
+    y = max_pool_3x3_s2(feats[0])
+    for stage in enc.stages:
+        y = stage(y)
+        feats.append(y)
+    return feats
 
 
 def fast_windows(model: UNet) -> list[tuple[int, int]]:

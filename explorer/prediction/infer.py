@@ -12,14 +12,15 @@ exact up to float rounding, which a test checks against the naive path.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from explorer.prediction import crops
-from explorer.prediction.fast import FoldedBlock, decode_fast, fold_block
+from explorer.prediction.fast import FoldedBlock, decode_fast, encode_fast, fold_block
 from explorer.prediction.model import UNet
 from explorer.records import PredictionSet
 
@@ -51,6 +52,17 @@ def _moments(probs: torch.Tensor) -> McResult:
     return McResult(mean=mean, variance=variance)
 
 
+@dataclass
+class NetworkStats:
+    """Running totals of a :class:`Predictor`'s fast-path calls (wall seconds; benchmarks)."""
+
+    calls: int = 0
+    frontiers: int = 0
+    encoder_s: float = 0.0
+    decoder_s: float = 0.0
+    """The n_s MC-dropout decoder passes and the moments."""
+
+
 @torch.no_grad()
 def mc_predict_naive(model: UNet, x: torch.Tensor, keeps: list[torch.Tensor]) -> McResult:
     """Reference: n_s full forward passes of the whole batch, pass s using masks ``keeps[k][s]``.
@@ -75,14 +87,24 @@ def mc_predict_fast(
     *,
     frontiers_per_chunk: int = 2,
     folded: list[FoldedBlock] | None = None,
+    stats: NetworkStats | None = None,
 ) -> McResult:
     """Same result as :func:`mc_predict_naive` to float rounding (see :mod:`fast`).
 
     ``folded``: the model's :func:`fold_block` results, if the caller caches them.
+    ``stats``: totals to add this call's encoder and decoder wall times to.
     """
-    feats = model.encoder(x)
+    t0 = time.perf_counter()
+    feats = encode_fast(model, x)
+    t1 = time.perf_counter()
     probs = decode_fast(model, feats, keeps, folded=folded, frontiers_per_chunk=frontiers_per_chunk)
-    return _moments(probs)
+    result = _moments(probs)
+    if stats is not None:
+        stats.calls += 1
+        stats.frontiers += int(x.shape[0])
+        stats.encoder_s += t1 - t0
+        stats.decoder_s += time.perf_counter() - t1
+    return result
 
 
 def resolve_device(device: str) -> str:
@@ -111,6 +133,11 @@ class Predictor:
         self.config = model.config
         # Eval-mode weights are fixed: fold BN and build the phase kernels once.
         self.folded = [fold_block(b) for b in self.model.decoder]
+        self._stats = NetworkStats()
+
+    def network_stats(self) -> NetworkStats:
+        """A copy of the fast path's running totals since this predictor was built."""
+        return replace(self._stats)
 
     @staticmethod
     def load(weights_path: str | Path, *, device: str = "cpu") -> Predictor:
@@ -153,7 +180,7 @@ class Predictor:
         gen = dropout_generator(seed, step)
         keeps = self.model.draw_keep_masks(gen, (n_samples, centroids.shape[0]))
         if fast:
-            result = mc_predict_fast(self.model, x, keeps, folded=self.folded)
+            result = mc_predict_fast(self.model, x, keeps, folded=self.folded, stats=self._stats)
         else:
             result = mc_predict_naive(self.model, x, keeps)
         return PredictionSet(
