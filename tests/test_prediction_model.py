@@ -122,3 +122,6 @@ def test_inference_benchmark_reports_fast_and_naive_times() -> None:
     assert bench.fast_one_ms > 0 and bench.naive_batch_ms is not None
     assert bench.ratio == bench.naive_batch_ms / bench.fast_batch_ms
     assert any("ratio" in line for line in bench.lines())
+    assert bench.encoder_plain_ms is not None and bench.encoder_fast_ms is not None
+    assert bench.encoder_plain_ms > 0 and bench.encoder_fast_ms > 0
+    assert any("encode_fast" in line for line in bench.lines())

@@ -32,6 +32,10 @@ class InferenceBench:
     fast_batch_ms: float
     naive_batch_ms: float | None
     naive_one_ms: float | None
+    encoder_plain_ms: float | None = None
+    """``model.encoder`` on the batch's crops (its max pool is ``max_pool2d``)."""
+    encoder_fast_ms: float | None = None
+    """:func:`encode_fast` on the same crops (the same bits, a separable max pool)."""
 
     @property
     def ratio(self) -> float | None:
@@ -45,6 +49,12 @@ class InferenceBench:
             f"  fast path, 1 frontier:   {self.fast_one_ms:8.1f} ms",
             f"  fast path, {self.n_frontiers} frontiers:  {self.fast_batch_ms:8.1f} ms",
         ]
+        if self.encoder_plain_ms is not None and self.encoder_fast_ms is not None:
+            out += [
+                f"  encoder alone, {self.n_frontiers} frontiers: model.encoder "
+                f"{self.encoder_plain_ms:.1f} ms, encode_fast {self.encoder_fast_ms:.1f} ms "
+                f"({self.encoder_plain_ms / self.encoder_fast_ms:.2f}x, bit-identical)",
+            ]
         if self.naive_batch_ms is not None and self.naive_one_ms is not None:
             out += [
                 f"  naive path, 1 frontier:  {self.naive_one_ms:8.1f} ms",
@@ -137,6 +147,12 @@ def _measure(
             log_odds, observed, c, seed=0, step=1, n_samples=n_samples, fast=fast
         )
 
+    from explorer.prediction.fast import encode_fast
+
+    crops = predictor.inputs(log_odds, observed, centroids)
+    with torch.no_grad():
+        encoder_plain = _best(lambda: predictor.model.encoder(crops), repeats)
+    encoder_fast = _best(lambda: encode_fast(predictor.model, crops), repeats)
     fast_one = _best(run(centroids[:1], True), repeats)
     fast_batch = _best(run(centroids, True), repeats)
     naive_one = naive_batch = None
@@ -153,4 +169,6 @@ def _measure(
         fast_batch_ms=fast_batch,
         naive_batch_ms=naive_batch,
         naive_one_ms=naive_one,
+        encoder_plain_ms=encoder_plain,
+        encoder_fast_ms=encoder_fast,
     )
