@@ -131,16 +131,60 @@ def _corrupt_row(path: Path, sha: str, problem: str) -> pl.DataFrame:
     return pl.DataFrame([row], schema=fr.RUN_SCHEMA)
 
 
-def _finished(path: Path, seen: set[Path]) -> Path | None:
-    """The finished log of a listed ``X.mcap.partial`` that is gone (its writer renamed it to
-    ``X.mcap`` while the logs were being read), unless that one is listed too; else None."""
-    if not path.name.endswith(".mcap.partial"):
-        return None
-    done = path.with_suffix("")
-    if done in seen or not done.is_file():
-        return None
-    seen.add(done)
-    return done
+def _vanished(path: Path, seen: set[Path], on_warning: Callable[[str], None]) -> Path | None:
+    """A listed log that is gone: the finished log to read instead, or None to skip it.
+
+    A writer that finishes renames ``X.mcap.partial`` to ``X.mcap``: that one is read, unless
+    it is listed too (then it is read in its turn). Any other log was removed: one warning.
+    """
+    if path.name.endswith(".mcap.partial"):
+        done = path.with_suffix("")
+        if done in seen:
+            return None
+        if done.is_file():
+            seen.add(done)
+            return done
+    on_warning(f"skipped {path}: removed while the logs were being read")
+    return None
+
+
+def _frames_of(
+    path: Path,
+    wanted: tuple[str, ...],
+    root: Path,
+    use_cache: bool,
+    on_warning: Callable[[str], None],
+) -> dict[str, pl.DataFrame]:
+    """The wanted frames of one log (cached by content), or its corrupt row only.
+
+    FileNotFoundError (the log vanished after it was listed) is left to the caller.
+    """
+    sha = file_sha256(path)
+    entry = root / f"v{CACHE_VERSION}" / sha
+    got: dict[str, pl.DataFrame] = {}
+    if use_cache:
+        for kind in wanted:
+            file = entry / f"{kind}.parquet"
+            if file.is_file():
+                cached = pl.read_parquet(file)
+                # An entry of another schema (a version not bumped) is rebuilt, not used.
+                if cached.schema == pl.Schema(_cached_schema(kind)):
+                    got[kind] = cached
+    missing = [k for k in wanted if k not in got]
+    if missing:
+        try:
+            log = read_log(path)
+        except FileNotFoundError:
+            raise
+        except Exception as exc:  # an unreadable log is reported, never fatal
+            reason = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
+            on_warning(f"skipped {path}: {reason}")
+            return {"runs": _corrupt_row(path, sha, reason)} if "runs" in wanted else {}
+        for kind in missing:
+            got[kind] = _build(kind, log, sha)
+            if use_cache:
+                _write_parquet(got[kind], entry / f"{kind}.parquet")
+    return got
 
 
 def load_frames(
@@ -166,51 +210,17 @@ def load_frames(
 
         iterator = tqdm(paths, desc="loading logs", unit="log", file=sys.stderr)
     seen = set(paths)
-    for path in iterator:
-        try:
-            sha = file_sha256(path)
-        except FileNotFoundError:
-            moved = _finished(path, seen)
-            if moved is None:
-                if path.name.endswith(".mcap.partial") and path.with_suffix("") in seen:
-                    continue  # finished meanwhile, and its finished log is listed too
-                on_warning(f"skipped {path}: removed while the logs were being read")
-                continue
-            path = moved
-            sha = file_sha256(path)
-        entry = root / f"v{CACHE_VERSION}" / sha
-        got: dict[str, pl.DataFrame] = {}
-        if use_cache:
-            for kind in wanted:
-                file = entry / f"{kind}.parquet"
-                if file.is_file():
-                    cached = pl.read_parquet(file)
-                    # An entry of another schema (a version not bumped) is rebuilt, not used.
-                    if cached.schema == pl.Schema(_cached_schema(kind)):
-                        got[kind] = cached
-        missing = [k for k in wanted if k not in got]
-        if missing:
+    for listed in iterator:
+        path: Path | None = listed
+        while path is not None:
             try:
-                try:
-                    log = read_log(path)
-                except FileNotFoundError:
-                    moved = _finished(path, seen)
-                    if moved is None:
-                        raise
-                    path, sha = moved, file_sha256(moved)
-                    log = read_log(path)
-            except Exception as exc:  # an unreadable log is reported, never fatal
-                reason = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
-                on_warning(f"skipped {path}: {reason}")
-                if "runs" in wanted:
-                    parts["runs"].append(_corrupt_row(path, sha, reason))
+                got = _frames_of(path, wanted, root, use_cache, on_warning)
+            except FileNotFoundError:  # gone since it was listed
+                path = _vanished(path, seen, on_warning)
                 continue
-            for kind in missing:
-                got[kind] = _build(kind, log, sha)
-                if use_cache:
-                    _write_parquet(got[kind], entry / f"{kind}.parquet")
-        for kind in wanted:
-            parts[kind].append(got[kind].with_columns(pl.lit(str(path)).alias("log")))
+            for kind, frame in got.items():
+                parts[kind].append(frame.with_columns(pl.lit(str(path)).alias("log")))
+            path = None
     out = {}
     for kind in KINDS:
         schema = _SCHEMAS[kind]

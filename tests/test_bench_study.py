@@ -30,7 +30,6 @@ def _run(env: str, method: str, *, steps: int, step_s: float, wall_s: float) -> 
         cycle_cpu_s=[wall_s / steps] * steps,
         cpu_s=wall_s,
         decide_cpu_s=[step_s] * steps,
-        network_s=0.0,
         network_step_s=[0.0] * steps,
         frontiers=[3] * steps,
         encoder_s=0.0,

@@ -53,7 +53,6 @@ class StudyRun:
     cycle_cpu_s: list[float]  # the same steps in this process's CPU time
     cpu_s: float  # CPU time of the whole run (rollout + logging)
     decide_cpu_s: list[float]  # per decision step, CPU time of the decision's compute
-    network_s: float  # total over the run
     network_step_s: list[float]  # per decision step, the network's wall time (0 without one)
     frontiers: list[int]  # per decision step, the number of frontiers
     encoder_s: float  # the network's encoder passes, total over the run (wall)
@@ -62,6 +61,11 @@ class StudyRun:
     cache_hits: int | None  # predictor cache hits / lookups, None without a cache
     cache_lookups: int | None
     status: str
+
+    @property
+    def network_s(self) -> float:
+        """The network's wall time over the run."""
+        return sum(self.network_step_s)
 
     @property
     def median_step_s(self) -> float:
@@ -155,7 +159,6 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
         cycle_cpu_s=cycles_cpu,
         cpu_s=cpu_s,
         decide_cpu_s=decide_cpu,
-        network_s=sum(s.timings_s.network_s or 0.0 for s in steps),
         network_step_s=[s.timings_s.network_s or 0.0 for s in steps],
         frontiers=[s.frontiers.count for s in steps],
         encoder_s=net1[0] - net0[0],
@@ -188,7 +191,7 @@ class NetworkBudget:
     env: str
     im_step_s: float
     pim_outside_s: float  # median PI_m decision step less its network time
-    network_step_s: float  # median network time of a PI_m step
+    network_median_s: float  # median network time of a PI_m step
     median_frontiers: float
     encoder_per_frontier_s: float
     decoder_per_frontier_s: float  # all n_s passes
@@ -230,7 +233,8 @@ class NetworkBudget:
         cost = (
             f"        cost: {self.per_frontier_s * 1e3:.1f} ms per frontier (encoder "
             f"{self.encoder_per_frontier_s * 1e3:.1f}, decoder passes "
-            f"{self.decoder_per_frontier_s * 1e3:.1f}), {self.network_step_s * 1e3:.1f} ms per step"
+            f"{self.decoder_per_frontier_s * 1e3:.1f}), "
+            f"{self.network_median_s * 1e3:.1f} ms per step"
         )
         if over is not None:
             enc = self.encoder_per_frontier_s / self.budget_per_frontier_s
@@ -247,7 +251,7 @@ def network_budget(pim: StudyRun, im: StudyRun) -> NetworkBudget | None:
         env=pim.env,
         im_step_s=im.median_step_s,
         pim_outside_s=statistics.median(outside),
-        network_step_s=statistics.median(pim.network_step_s),
+        network_median_s=statistics.median(pim.network_step_s),
         median_frontiers=float(statistics.median(pim.frontiers)),
         encoder_per_frontier_s=pim.encoder_s / pim.predicted_frontiers,
         decoder_per_frontier_s=pim.decoder_s / pim.predicted_frontiers,

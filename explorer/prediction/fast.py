@@ -106,16 +106,10 @@ def max_pool_3x3_s2(x: torch.Tensor) -> torch.Tensor:
 @torch.no_grad()
 def encode_fast(model: UNet, x: torch.Tensor) -> list[torch.Tensor]:
     """``model.encoder(x)`` bit for bit, with the max pool of :func:`max_pool_3x3_s2`."""
-    enc = model.encoder
-    pool = enc.pool
+    pool = model.encoder.pool
     settings = (pool.kernel_size, pool.stride, pool.padding, pool.dilation, pool.ceil_mode)
     assert settings == (3, 2, 1, 1, False), f"encode_fast assumes the 3x3/2 pool, got {settings}"
-    feats = [enc.stem(x)]
-    y = max_pool_3x3_s2(feats[0])
-    for stage in enc.stages:
-        y = stage(y)
-        feats.append(y)
-    return feats
+    return model.encoder(x, pool=max_pool_3x3_s2)
 
 
 def fast_windows(model: UNet) -> list[tuple[int, int]]:

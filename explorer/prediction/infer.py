@@ -56,7 +56,6 @@ def _moments(probs: torch.Tensor) -> McResult:
 class NetworkStats:
     """Running totals of a :class:`Predictor`'s fast-path calls (wall seconds; benchmarks)."""
 
-    calls: int = 0
     frontiers: int = 0
     encoder_s: float = 0.0
     decoder_s: float = 0.0
@@ -100,7 +99,6 @@ def mc_predict_fast(
     probs = decode_fast(model, feats, keeps, folded=folded, frontiers_per_chunk=frontiers_per_chunk)
     result = _moments(probs)
     if stats is not None:
-        stats.calls += 1
         stats.frontiers += int(x.shape[0])
         stats.encoder_s += t1 - t0
         stats.decoder_s += time.perf_counter() - t1

@@ -17,6 +17,7 @@ exact. Dropout sits only in the decoder, so the encoder is deterministic in eval
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -140,9 +141,14 @@ class ResNet18Encoder(nn.Module):
             c_in = width
         self.stages = nn.ModuleList(stages)
 
-    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+    def forward(
+        self,
+        x: torch.Tensor,
+        pool: Callable[[torch.Tensor], torch.Tensor] | None = None,
+    ) -> list[torch.Tensor]:
+        """``pool``: a stand-in for :attr:`pool` that must give the same values (fast path)."""
         feats = [self.stem(x)]
-        y = self.pool(feats[0])
+        y = (pool or self.pool)(feats[0])
         for stage in self.stages:
             y = stage(y)
             feats.append(y)

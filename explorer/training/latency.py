@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from explorer.paths import SHIPPED_WEIGHTS, shipped
+from explorer.prediction.fast import encode_fast
 from explorer.prediction.infer import Predictor
 
 
@@ -146,8 +147,6 @@ def _measure(
         return lambda: predictor.predict(
             log_odds, observed, c, seed=0, step=1, n_samples=n_samples, fast=fast
         )
-
-    from explorer.prediction.fast import encode_fast
 
     crops = predictor.inputs(log_odds, observed, centroids)
     with torch.no_grad():
