@@ -11,11 +11,16 @@ several frontiers overlap count once per area (each area is one prediction).
 - Brier = mean (p - y)^2; NLL = mean -log(p^y (1-p)^(1-y)), p clamped to [1e-6, 1 - 1e-6];
 - does the variance tell where the prediction is wrong: AUROC of v for the misclassified cells
   ((p > 0.5) != y), ties counting one half; and the error rate per variance decile.
+
+The same figures for a dataset split (:func:`split_calibration`, ``explog evaluate-model
+--calibration DIR``): the unknown cells of every sample's area, re-predicted at each n_s of
+:data:`N_SAMPLES` with Table I's seeded masks.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -156,6 +161,45 @@ def calibrate(s: Samples, *, bins: int = BINS) -> Calibration:
     )
 
 
+def load_report(out: Path) -> dict[str, Calibration]:
+    """The results a :func:`write_report` folder holds (its two CSVs), to plot them again."""
+    rows = pl.read_csv(out / "calibration.csv")
+    bins = pl.read_csv(out / "calibration_bins.csv")
+    results = {}
+    for r in rows.iter_rows(named=True):
+        mine = bins.filter(pl.col("set") == r["set"])
+        rel = mine.filter(pl.col("kind") == "reliability")
+        dec = mine.filter(pl.col("kind") == "variance_decile")
+        results[r["set"]] = Calibration(
+            n=int(r["cells"]),
+            accuracy=float(r["accuracy"]),
+            ece=float(r["ece"]),
+            brier=float(r["brier"]),
+            nll=float(r["nll"]),
+            auroc_variance=float(r["auroc_variance"]),
+            reliability=rel.select(
+                pl.col("index").alias("bin"), "lo", "hi", "count", "mean_p", "freq"
+            ),
+            by_variance=dec.select(
+                pl.col("index").alias("decile"),
+                pl.col("lo").alias("variance_lo"),
+                pl.col("hi").alias("variance_hi"),
+                "count",
+                "error_rate",
+            ),
+        )
+    return results
+
+
+def replot(out: Path) -> None:
+    """Draw a report folder's calibration.{png,svg,pdf} again from its CSVs."""
+    from analysis.figures import save_figure
+
+    fig = plot_calibration(load_report(out))
+    for suffix in (".png", ".svg", ".pdf"):
+        save_figure(fig, out / f"calibration{suffix}", overwrite=True)
+
+
 def summary_row(name: str, c: Calibration) -> dict[str, Any]:
     return {
         "set": name,
@@ -187,7 +231,10 @@ def plot_calibration(results: dict[str, Calibration]) -> Any:
             r["mean_p"], r["freq"], marker="o", ms=2.5, lw=1.0, label=f"{name} (ECE {c.ece:.3f})"
         )
         d = c.by_variance.filter(pl.col("count") > 0)
-        b.plot(d["decile"] + 1, d["error_rate"], marker="o", ms=2.5, lw=1.0, label=name)
+        if d.height > 1:  # a set without variance (n_s = 1) has no deciles to draw
+            b.plot(d["decile"] + 1, d["error_rate"], marker="o", ms=2.5, lw=1.0, label=name)
+        else:
+            b.plot([], [], marker="o", ms=2.5, lw=1.0, label=f"{name}: no variance")
     a.set_xlabel("predicted occupancy (MC mean)")
     a.set_ylabel("observed frequency (ground truth)")
     a.set_title("reliability")
@@ -195,6 +242,186 @@ def plot_calibration(results: dict[str, Calibration]) -> Any:
     b.set_xlabel("MC-variance decile")
     b.set_ylabel("error rate (p > 0.5 wrong)")
     b.set_title("is the variance high where the mean is wrong?")
+    b.legend(loc="upper left")
     for ax in (a, b):
         ax.grid(alpha=0.3, lw=0.5)
     return fig
+
+
+N_SAMPLES = (1, 2, 5, 10, 20)
+"""The MC-dropout pass counts n_s the calibration is reported at (issue 24)."""
+
+
+def split_samples(
+    predictor: Any,  # explorer.prediction.infer.Predictor
+    data_dir: str | Path,
+    *,
+    split: str = "test",
+    n_samples: tuple[int, ...] = N_SAMPLES,
+    seed: int = 0,
+    limit: int | None = None,
+    progress: Any = None,  # callable(samples done) or None
+) -> dict[int, Samples]:
+    """Samples of a dataset split (the unknown cells of every sample's 80 x 80 area, as Table
+    I's 'unknown cells') at each n_s, from :func:`explorer.training.evaluate.mc_split_batches`
+    (the n_s = 10 mean is Table I's)."""
+    from explorer.training.evaluate import mc_split_batches
+
+    parts: dict[int, list[Samples]] = {n: [] for n in n_samples}
+    for batch in mc_split_batches(
+        predictor, data_dir, split=split, n_samples=tuple(n_samples), seed=seed, limit=limit
+    ):
+        keep = batch.unknown
+        for n in n_samples:
+            parts[n].append(
+                Samples(
+                    np.asarray(batch.mean[n][keep], np.float64),
+                    np.asarray(batch.variance[n][keep], np.float64),
+                    batch.target[keep],
+                )
+            )
+        if progress is not None:
+            progress(batch.first + len(batch.target))
+    return {n: Samples.concat(p) for n, p in parts.items()}
+
+
+def split_calibration(
+    predictor: Any,
+    data_dir: str | Path,
+    *,
+    split: str = "test",
+    n_samples: tuple[int, ...] = N_SAMPLES,
+    seed: int = 0,
+    limit: int | None = None,
+    progress: Any = None,
+) -> dict[str, Calibration]:
+    """``{"n_s=N": Calibration}`` of a dataset split for each n_s (:func:`split_samples`)."""
+    got = split_samples(
+        predictor,
+        data_dir,
+        split=split,
+        n_samples=n_samples,
+        seed=seed,
+        limit=limit,
+        progress=progress,
+    )
+    return {f"n_s={n}": calibrate(s) for n, s in got.items()}
+
+
+def bins_csv(results: dict[str, Calibration]) -> str:
+    """Every set's reliability bins and variance deciles as one long CSV (kind, set, ...)."""
+    frames = []
+    for name, c in results.items():
+        r = c.reliability.select(
+            pl.lit("reliability").alias("kind"),
+            pl.lit(name).alias("set"),
+            pl.col("bin").alias("index"),
+            pl.col("lo"),
+            pl.col("hi"),
+            pl.col("count"),
+            pl.col("mean_p"),
+            pl.col("freq"),
+            pl.lit(None, pl.Float64).alias("error_rate"),
+        )
+        d = c.by_variance.select(
+            pl.lit("variance_decile").alias("kind"),
+            pl.lit(name).alias("set"),
+            pl.col("decile").alias("index"),
+            pl.col("variance_lo").alias("lo"),
+            pl.col("variance_hi").alias("hi"),
+            pl.col("count"),
+            pl.lit(None, pl.Float64).alias("mean_p"),
+            pl.lit(None, pl.Float64).alias("freq"),
+            pl.col("error_rate"),
+        )
+        frames += [r, d]
+    return pl.concat(frames, how="vertical_relaxed").write_csv(float_precision=6)
+
+
+def write_report(
+    results: dict[str, Calibration], out: Path, *, title: str, intro: list[str]
+) -> list[dict[str, Any]]:
+    """OUT/calibration.md (``title``, ``intro`` lines, the table, the figure), calibration.csv
+    (the table), calibration_bins.csv (:func:`bins_csv`) and calibration.{png,svg,pdf}
+    (:func:`plot_calibration`), each written atomically; returns the table's rows."""
+    from analysis.figures import save_figure
+    from analysis.tables import write_atomic
+
+    rows = [summary_row(name, c) for name, c in results.items()]
+    out.mkdir(parents=True, exist_ok=True)
+    write_atomic(out / "calibration.csv", summary_csv(rows))
+    write_atomic(out / "calibration_bins.csv", bins_csv(results))
+    fig = plot_calibration(results)
+    for suffix in (".png", ".svg", ".pdf"):
+        save_figure(fig, out / f"calibration{suffix}", overwrite=True)
+    lines = [f"# {title}", "", *intro, "", markdown_table(rows), ""]
+    lines += ["![calibration](calibration.png)", ""]
+    write_atomic(out / "calibration.md", "\n".join(lines))
+    return rows
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    """:func:`summary_row` rows as a markdown table."""
+    lines = [
+        "| set | cells | accuracy | ECE | Brier | NLL | AUROC(variance, wrong) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['set']} | {r['cells']} | {r['accuracy']:.4f} | {r['ece']:.4f} | "
+            f"{r['brier']:.4f} | {r['nll']:.4f} | {r['auroc_variance']:.4f} |"
+        )
+    return "\n".join(lines)
+
+
+def format_row(r: dict[str, Any]) -> str:
+    """One :func:`summary_row` as the line the commands print."""
+    return (
+        f"{r['set']:<8} cells {r['cells']:>9}  acc {r['accuracy']:.4f}  ECE {r['ece']:.4f}  "
+        f"Brier {r['brier']:.4f}  NLL {r['nll']:.4f}  AUROC(var) {r['auroc_variance']:.4f}"
+    )
+
+
+def split_report(
+    predictor: Any,  # explorer.prediction.infer.Predictor
+    data_dir: str | Path,
+    out: Path,
+    *,
+    split: str = "test",
+    n_samples: tuple[int, ...] = N_SAMPLES,
+    seed: int = 0,
+    limit: int | None = None,
+    progress: Any = None,  # callable(samples done) or None
+) -> list[dict[str, Any]]:
+    """:func:`split_calibration` of a dataset split written as :func:`write_report` into
+    ``out``; returns the table's rows."""
+    from explorer.training.dataset import read_manifest
+
+    totals = read_manifest(data_dir)["totals"]
+    total = int(totals.get(split, 0))
+    size = total if limit is None else min(-(-int(limit) // 8) * 8, total)  # whole batches
+    results = split_calibration(
+        predictor,
+        data_dir,
+        split=split,
+        n_samples=n_samples,
+        seed=seed,
+        limit=limit,
+        progress=progress,
+    )
+    sha = getattr(predictor, "weights_sha256", "") or "-"
+    subset = "" if size == total else f" (the first {size} of {total})"
+    intro = [
+        f"Dataset `{data_dir}`, split `{split}`, {size} samples{subset}; weights sha256 "
+        f"`{sha[:16]}`; dropout seed {seed}.",
+        "",
+        "Cells: the cells of every sample's 80 x 80 predicted area that are unknown in the "
+        "input (Table I's 'unknown cells'), with the MC mean p and variance v at each n_s "
+        "against the ground truth (analysis.calibration). Each n_s uses the masks "
+        "`explog evaluate-model` draws at that n_s (same seed), so n_s = 10 is Table I's "
+        "prediction. ECE over 10 equal-width bins of p; AUROC of v for the cells that "
+        "p > 0.5 misclassifies (0.5: the variance does not tell; n_s = 1 has none).",
+    ]
+    return write_report(
+        results, out, title=f"Calibration of the MC-dropout prediction: {split} split", intro=intro
+    )

@@ -21,6 +21,7 @@ import numpy as np
 import polars as pl
 
 from analysis.tables import methods_in
+from explorer.planning import best_viewpoints
 
 
 def decisions(viewpoints: pl.DataFrame, runs: pl.DataFrame) -> pl.DataFrame:
@@ -32,12 +33,32 @@ def decisions(viewpoints: pl.DataFrame, runs: pl.DataFrame) -> pl.DataFrame:
 
 
 def frontier_values(vp: pl.DataFrame) -> pl.DataFrame:
-    """Per (log, step, metric, frontier): the utility of the metric's best viewpoint there."""
-    return (
-        vp.sort("log", "step", "metric", "frontier", "viewpoint")
-        .group_by("log", "step", "metric", "frontier", maintain_order=True)
-        .agg(pl.col("utility").get(pl.col("value").arg_max()).alias("frontier_utility"))
-    )
+    """Per (log, step, metric, frontier): the utility of the metric's best viewpoint there.
+
+    The best viewpoint is the planner's (:func:`explorer.planning.best_viewpoints`, which
+    :func:`explorer.planning.choose_goal` values frontiers at): the first maximum of the
+    metric's value among the frontier's viewpoints in viewpoint order, NaN included, so that
+    the offline comparison cannot drift from the goal rule."""
+    schema = {
+        "log": pl.String,
+        "step": pl.Int64,
+        "metric": pl.String,
+        "frontier": pl.Int64,
+        "frontier_utility": pl.Float64,
+    }
+    ordered = vp.sort("log", "step", "metric", "viewpoint")
+    keys = ordered.select("log", "step", "metric")
+    frontier = ordered["frontier"].to_numpy()
+    value = ordered["value"].to_numpy().astype(np.float64)
+    utility = ordered["utility"].to_numpy().astype(np.float64)
+    starts = keys.with_row_index("_row").group_by("log", "step", "metric", maintain_order=True)
+    groups = starts.agg(pl.col("_row").first().alias("start"), pl.len().alias("rows"))
+    rows = []
+    for log, step, metric, start, n in groups.iter_rows():
+        part = slice(start, start + n)
+        for f, k in best_viewpoints(frontier[part], value[part]):
+            rows.append((log, step, metric, f, float(utility[start + k])))
+    return pl.DataFrame(rows, schema=schema, orient="row")
 
 
 def choices(vp: pl.DataFrame) -> pl.DataFrame:

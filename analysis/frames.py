@@ -22,7 +22,7 @@ import polars as pl
 
 from analysis.observable import log_coverage_observable
 from analysis.provenance import recorded_facts
-from analysis.variants import method_label, variant_names
+from analysis.variants import method_label, variant_fixes
 from explorer import registry
 from explorer.config import RunConfig
 from explorer.mapping.grid import GridGeometry
@@ -141,16 +141,22 @@ def config_hash(config: Mapping[str, Any]) -> str:
 def setup_hash(config: Mapping[str, Any]) -> str:
     """sha256 of what compared runs must share: the configuration without env, method, seed,
     score_all, the weights path (weights are compared by their own hash) and the variant
-    fields of :mod:`analysis.variants` (a variant has its own row label)."""
+    fields of :mod:`analysis.variants` (a variant has its own row label); the fields a
+    variant run's variant fixes are read at the default run's values."""
     setup = {k: v for k, v in config.items() if k not in ("env_path", "method", "seed")}
     setup.pop("score_all", None)
     prediction = dict(setup.get("prediction") or {})
     prediction.pop("weights_path", None)
     setup["prediction"] = prediction
-    for name in variant_names():  # a variant is its own row label, not another setup
+    for name, fixes in variant_fixes(config).items():  # own row label, not another setup
         head, _, leaf = name.partition(".")
         if isinstance(setup.get(head), Mapping):
             setup[head] = {k: v for k, v in setup[head].items() if k != leaf}
+        for fixed, default in fixes.items():  # what the variant fixes counts as the default's
+            f_head, _, f_leaf = fixed.partition(".")
+            if isinstance(setup.get(f_head), Mapping):
+                part = {k: v for k, v in setup[f_head].items() if k != f_leaf}
+                setup[f_head] = part if default is None else {**part, f_leaf: default}
     return config_hash(setup)
 
 

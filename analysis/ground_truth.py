@@ -62,8 +62,11 @@ def section(
     *,
     cache_dir: Path | None = None,
     on_warning: Callable[[str], None] | None = None,
+    steps_csv: bool = False,
 ) -> list[str]:
-    """Markdown lines of the section; its tables and figures are written into ``tmp``."""
+    """Markdown lines of the section; its tables and figures are written into ``tmp``, and
+    with ``steps_csv`` also ``realised_steps.csv``, the agreement of every (log, step, metric)
+    (megabytes for a study: only where the caller asks for it)."""
     from analysis.agreement import agreement_steps, agreement_table, load_realised
 
     lines = ["## Ground truth", ""]
@@ -96,7 +99,8 @@ def section(
                 table, n_steps=steps.select("log", "step").unique().height, n_logs=len(score_all)
             )
             write_table(text, table, tmp / "realised_agreement")
-            write_atomic(tmp / "realised_steps.csv", steps.write_csv())
+            if steps_csv:
+                write_atomic(tmp / "realised_steps.csv", steps.write_csv())
             lines += ["### Realised information per metric", "", text.caption, ""]
             lines += [text.markdown(), ""]
     else:

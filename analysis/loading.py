@@ -175,7 +175,7 @@ def load_frames(
     parts: dict[str, list[pl.DataFrame]] = {k: [] for k in KINDS}
     bar: Any = None
     if progress:
-        from analysis.progress import progress_bar
+        from explorer.progress import progress_bar
 
         bar = progress_bar(len(paths), desc="loading logs", unit="log")
     seen = set(paths)

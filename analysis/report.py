@@ -176,6 +176,7 @@ def analyze(
     progress: bool = True,
     on_warning: Callable[[str], None] = warn,
     ground_truth: bool = True,
+    realised_steps: bool = False,
 ) -> Report:
     """Load every log under ``runs_dir`` and write the report into ``out`` (module docstring)."""
     logs = find_logs(runs_dir)
@@ -191,7 +192,7 @@ def analyze(
     stages = ["tables", "statistics", "comparison", "figures", "report"]
     bar: Any = None
     if progress:
-        from analysis.progress import progress_bar
+        from explorer.progress import progress_bar
 
         bar = progress_bar(len(stages), desc="writing report", unit="part")
     with staging(out, overwrite=overwrite) as tmp:
@@ -203,6 +204,7 @@ def analyze(
             logs=len(logs),
             bar=bar,
             ground_truth=ground_truth,
+            realised_steps=realised_steps,
             cache_dir=cache_dir,
         )
         write_atomic(tmp / "report.md", "\n".join(lines) + "\n")
@@ -222,6 +224,7 @@ def _write_all(
     logs: int,
     bar: Any,
     ground_truth: bool = True,
+    realised_steps: bool = False,
     cache_dir: Path | None = None,
 ) -> list[str]:
     def tick() -> None:
@@ -276,7 +279,7 @@ def _write_all(
     if ground_truth:
         from analysis import ground_truth as gt
 
-        lines += gt.section(counted, tmp, cache_dir=cache_dir)
+        lines += gt.section(counted, tmp, cache_dir=cache_dir, steps_csv=realised_steps)
     tick()
 
     grid = coverage_grid(coverage_curves(frames, counted))

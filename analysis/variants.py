@@ -7,8 +7,9 @@ figures), so variant runs sit beside the default ones instead of being refused a
 setup or pooled into one row: :func:`analysis.frames.setup_hash` leaves the variant fields out,
 and weights are compared per label (:func:`analysis.aggregate.select_runs`).
 
-Another variant (say ``prediction.model = fast``) is one :func:`register_variant` call (or an
-entry in :data:`VARIANT_FIELDS`); nothing else in analysis names a variant.
+Another variant is one :func:`register_variant` call (or an entry in :data:`VARIANT_FIELDS`,
+like ``prediction.model = fast``, row ``PI_m (fast)``); nothing else in analysis names a
+variant.
 """
 
 from __future__ import annotations
@@ -32,6 +33,11 @@ class VariantField:
     """Its default value (also what a log that does not record the field had)."""
     tags: Mapping[Any, str] = field(default_factory=dict)
     """Value -> tag in the label; a value not listed is tagged with its own text."""
+    fixes: Mapping[str, Any] = field(default_factory=dict)
+    """Fields (dotted) that a non-default value of this one determines -> the value a default
+    run logs (None: a default run does not log the field). The setup hash reads a variant
+    run's as these, since they are part of what the variant is (``prediction.model = fast``
+    fixes its own n_s), not another setup."""
 
     def tag(self, config: Mapping[str, Any]) -> str | None:
         """The tag of this field in a logged configuration, None at its default."""
@@ -47,6 +53,12 @@ class VariantField:
 
 VARIANT_FIELDS: list[VariantField] = [
     VariantField("prediction.source", "network", {"ground_truth": "oracle"}),
+    VariantField(
+        "prediction.model",
+        "cpu",
+        {"fast": "fast"},
+        {"prediction.n_samples": 10, "prediction.mc_dropout_blocks": None},
+    ),
 ]
 """Fields that make variant rows, in the order their tags appear in a label."""
 
@@ -59,6 +71,12 @@ def register_variant(variant: VariantField) -> None:
 def variant_names() -> tuple[str, ...]:
     """Dotted names of the variant fields (left out of the setup hash)."""
     return tuple(v.name for v in VARIANT_FIELDS)
+
+
+def variant_fixes(config: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
+    """Every variant field's name -> the fields its value in ``config`` fixes (empty at the
+    default), for :func:`analysis.frames.setup_hash`."""
+    return {v.name: (v.fixes if v.tag(config) is not None else {}) for v in VARIANT_FIELDS}
 
 
 def variant_tags(config: Mapping[str, Any]) -> tuple[str, ...]:

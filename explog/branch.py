@@ -1,22 +1,28 @@
 """Branch a logged run at a decision: the state at its start, then other settings from there.
 
-How the state is obtained: **deterministic re-simulation of the prefix** from what the log
-embeds (the resolved configuration, the floor plan's text, the weights' sha256), as
-``explog reproduce`` does. The rollout runs with the parent's configuration up to decision
-``K`` and with the branch's from there (:mod:`explorer.branching`); the prefix it wrote is then
-compared message by message with the parent's (every channel but ``/explog/timing``): a
-prefix that differs means another code version or platform, and the branch is refused
-(``--allow-version-mismatch`` runs it anyway and labels it approximate). So a branch is exact
-by construction where it is accepted: the state at decision ``K`` is the state the parent had
-(map, pose and physics body, clock, every random stream, goal attempt counters, given-up
-cells), because it was reached by the same computation, checked on every logged message.
+How the state is obtained: **the snapshot when the log has one, re-simulation otherwise.**
 
-The cost of that design: a branch re-simulates the prefix, so it costs prefix + suffix, not
-the suffix alone (``explog bench --only branch`` prints the ratio). A snapshot of the state in
-the log at every decision was not chosen: pymunk's body state, numpy's generator states and
-the monitor counters would have to be serialised exactly and every future change of the
-rollout's state would have to reach the snapshot, or branches would silently diverge; the
-re-simulation cannot go stale and needs nothing in the log that it does not hold already.
+- A log written with state snapshots (``/explog/snapshot``, :mod:`explorer.snapshot`; the
+  default of ``explog run`` and ``explog sweep`` since they exist) holds, with each decision's
+  step record, the rest of the rollout's state at its start. The branch restores decision
+  ``K``'s (the physics by replaying the logged motion commands, which costs milliseconds),
+  copies the parent's records before ``K`` into the branched log and simulates only the
+  suffix: about the suffix's cost (``explog bench --only branch``).
+- A log without them (written before, with ``--no-snapshots``, or under the periodic
+  replanning policy) is re-simulated from what it embeds (the resolved configuration, the
+  floor plan's text, the weights' sha256), as ``explog reproduce`` does: the rollout runs with
+  the parent's configuration up to decision ``K`` and with the branch's from there
+  (:mod:`explorer.branching`); the prefix it wrote is then compared message by message with the
+  parent's (the record channels): a prefix that differs means another code version or
+  platform, and the branch is refused (``--allow-version-mismatch`` runs it anyway and labels
+  it approximate). This costs prefix + suffix.
+
+Both are exact where they are accepted: the state at decision ``K`` is the state the parent
+had (map, pose and physics body, clock, every random stream, goal attempt counters, given-up
+cells), restored or reached by the same computation; the test branches at every decision of
+its parents both ways and compares every message. A restored snapshot is checked against the
+logged pose (the replayed physics must land on it bit for bit); a mismatch falls back to
+re-simulation. The branched log holds snapshots exactly when its parent did.
 
 The branched log is a complete log of its own; its provenance (``explog info``) holds
 ``branch.*`` keys: the parent log's sha256 and path, the step, the mode, what changed, the
@@ -56,6 +62,10 @@ class BranchResult:
     changed: str
     prefix_note: str  # "" when the prefix matched the parent's
     wall_time_s: float
+    restored_at: int | None = None  # the decision whose snapshot was restored; None: replayed
+    startup_s: float = float("nan")
+    """Wall time before the first decision of the branch's own simulation: checks, building
+    the world, restoring the snapshot (or re-simulating the prefix), copying the prefix."""
 
 
 def refused_field(name: str) -> str | None:
@@ -132,7 +142,7 @@ def prefix_difference(parent: Path, branch: Path, at_step: int) -> str | None:
     from recorder.compare import log_messages
 
     kept = {topics.STEP, topics.SCAN, topics.PREDICTION, topics.MAP}
-    skip = frozenset(set(topics.SCHEMAS) - kept)
+    skip = frozenset(set(topics.ALL_SCHEMAS) - kept)
     pairs = itertools.zip_longest(log_messages(parent, skip=skip), log_messages(branch, skip=skip))
     for e, a in pairs:
         if e is not None and e.topic == topics.MAP and e.step >= at_step:
@@ -188,6 +198,7 @@ def run_branch(
     overwrite: bool = False,
     weights: Path | None = None,
     log: Any = None,
+    use_snapshot: bool = True,
 ) -> BranchResult:
     """Branch the log at ``parent_path`` at decision ``at_step`` into ``out_dir/NAME.mcap``.
 
@@ -195,17 +206,17 @@ def run_branch(
     truncated log, a step it does not hold, a refused or unknown field, other weights, and
     (unless ``allow_version_mismatch``) another code version or platform or a re-simulated
     prefix that differs from the log's. ``log``: the parent already read (a caller branching
-    one log many times).
+    one log many times). ``use_snapshot=False`` re-simulates the prefix even where the log
+    has a snapshot (the bench's and the tests' comparison).
     """
     import time
 
-    from explog.reproduce import resolve_weights
-    from explog.service import load_predictor
+    from explog.service import load_predictor, resolve_weights
     from explog.signals import stop_on_signals
-    from explorer.records import RunStart, RunStatus, RunSummary
-    from explorer.rollout import rollout
+    from explorer.records import RunStatus
+    from explorer.snapshot import SnapshotMismatch, chain
     from explorer.world.floorplan import parse_plan
-    from recorder import RunWriter, read_log
+    from recorder import read_log
     from recorder.writer import missing_folders, prepare_output, remove_empty
 
     wall0 = time.perf_counter()
@@ -259,6 +270,8 @@ def run_branch(
         weights_sha256=weights_sha,
         approximate=differences,
     )
+    has_snapshots = chain(log.steps, at_step) is not None
+    resume_at = chain(log.steps, at_step) if use_snapshot else None
     out_dir = Path(out_dir)
     created = missing_folders(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -266,22 +279,17 @@ def run_branch(
     done = False
     try:
         with stop_on_signals() as stop:
-            writer = RunWriter(tmp, name=name, rrd=rrd)
-            status = ""
+            args = (log, tmp, name, rrd, parent, plan, predictor, stop, branch, provenance)
+            t_written = time.perf_counter() - wall0
             try:
-                for record in rollout(
-                    parent, plan=plan, predictor=predictor, should_stop=stop, branch=branch
-                ):
-                    if isinstance(record, RunStart):
-                        record = replace(record, provenance=provenance)
-                    writer.write(record)
-                    if isinstance(record, RunSummary):
-                        status = str(record.status)
-            finally:
-                stop.hard_stop = False
-                writer.close()
+                writer, status = _write_branch(*args, snapshots=has_snapshots, resume_at=resume_at)
+            except SnapshotMismatch:
+                resume_at = None  # another pymunk build: the replay path checks the prefix
+                writer, status = _write_branch(
+                    *args, snapshots=has_snapshots, resume_at=None, overwrite=True
+                )
         note = ""
-        if status != RunStatus.INTERRUPTED:
+        if status != RunStatus.INTERRUPTED and (resume_at is None or resume_at < at_step):
             found = prefix_difference(parent_path, writer.mcap_path, at_step)
             if found is not None:
                 if not allow_version_mismatch:
@@ -301,6 +309,8 @@ def run_branch(
         if not done:
             remove_empty(created)
     return BranchResult(
+        startup_s=t_written + getattr(writer, "first_decision_s", float("nan")),
+        restored_at=resume_at,
         mcap_path=final_mcap,
         rrd_path=final_rrd,
         status=status,
@@ -309,6 +319,81 @@ def run_branch(
         prefix_note=note,
         wall_time_s=time.perf_counter() - wall0,
     )
+
+
+def _write_branch(  # type: ignore[no-untyped-def]
+    log: Any,
+    tmp: Path,
+    name: str,
+    rrd: bool,
+    parent: RunConfig,
+    plan,
+    predictor,
+    stop,
+    branch: Branch,
+    provenance: Mapping[str, str],
+    *,
+    snapshots: bool,
+    resume_at: int | None,
+    overwrite: bool = False,
+):
+    """Write the branched run into ``tmp``: with ``resume_at`` the parent's records before
+    that decision, copied, then the rollout from its snapshot; else the whole re-simulation."""
+    import time
+
+    from explorer.records import RunStart, RunSummary, StepRecord
+    from explorer.rollout import rollout
+    from recorder import RunWriter
+
+    t0 = time.perf_counter()
+    writer = RunWriter(tmp, name=name, rrd=rrd, overwrite=overwrite)
+    status = ""
+    writer.first_decision_s = float("nan")  # type: ignore[attr-defined]
+    resume = (log.steps, resume_at) if resume_at is not None else None
+    provenance = {
+        **provenance,
+        "branch.state": (
+            f"snapshot of decision {resume_at}"
+            + (
+                f", decisions {resume_at} to {branch.at_step - 1} re-simulated"
+                if resume_at < branch.at_step
+                else ""
+            )
+            if resume_at is not None
+            else "re-simulated prefix"
+        ),
+    }
+    try:
+        records = rollout(
+            parent,
+            plan=plan,
+            predictor=predictor,
+            should_stop=stop,
+            branch=branch,
+            snapshots=snapshots,
+            resume=resume,
+        )
+        for record in records:
+            if isinstance(record, RunStart):
+                writer.write(replace(record, provenance=dict(provenance)))
+                if resume_at is not None:
+                    for old in log.records():
+                        if isinstance(old, StepRecord) and old.step >= resume_at:
+                            break
+                        if not isinstance(old, RunStart):
+                            writer.write(old)
+                continue
+            if isinstance(record, StepRecord) and record.step == branch.at_step:
+                # Up to the start of decision K: the record's own decision time is suffix.
+                first = time.perf_counter() - t0 - record.timings_s.step_s
+                writer.first_decision_s = first  # type: ignore[attr-defined]
+            writer.write(record)
+            if isinstance(record, RunSummary):
+                status = str(record.status)
+    finally:
+        stop.hard_stop = False
+        writer.close()
+    return writer, status
 
 
 def _provenance(
@@ -335,9 +420,53 @@ def _provenance(
             "branch.replicate": "" if branch.replicate is None else str(branch.replicate),
             "branch.reseeding": RESEEDING if branch.replicate is not None else "none",
             "branch.exact": "approximate: " + "; ".join(approximate) if approximate else "exact",
+            # What explog reproduce needs to re-run the branch without its parent's log.
+            "branch.parent_config": _json(branch.parent.to_dict()),
+            "branch.config": _json(branch.config.to_dict()),
         }
     )
     return out
+
+
+def _json(value: Any) -> str:
+    import json
+
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def logged_branch(log: Any) -> Branch | None:
+    """The :class:`Branch` that wrote a branched log (None for any other log), from its
+    provenance; its parent's log where the provenance predates the recorded configurations.
+    Bad input (one line) when neither is at hand."""
+    import json
+
+    p = dict(log.start.provenance)
+    if "branch.at_step" not in p:
+        return None
+    k = int(p["branch.at_step"])
+    mode = p.get("branch.mode", "takeover")
+    replicate = int(p["branch.replicate"]) if p.get("branch.replicate") else None
+    start = RunConfig.from_dict(dict(log.start.config))
+    if "branch.parent_config" in p and "branch.config" in p:
+        parent = RunConfig.from_dict(json.loads(p["branch.parent_config"]))
+        config = RunConfig.from_dict(json.loads(p["branch.config"]))
+        return Branch(k, parent, config, mode=mode, replicate=replicate)  # type: ignore[arg-type]
+    parent_log = Path(str(p.get("branch.parent_log", "")))
+    hint = (
+        f"branched log (decision {k} of {parent_log}, {mode}): reproduce its parent with "
+        f"`explog reproduce {parent_log}` and branch it again with `explog branch {parent_log} "
+        f"--at-step {k} --mode {mode}` ({p.get('branch.changed', '')})"
+    )
+    from explorer.io import sha256_file
+
+    if not parent_log.is_file() or sha256_file(parent_log) != p.get("branch.parent_sha256"):
+        raise InputError(hint + "; its parent's log is not at that path")
+    from recorder import read_log
+
+    parent = RunConfig.from_dict(dict(read_log(parent_log).start.config))
+    if mode == "takeover":
+        return Branch(k, parent, start, mode="takeover", replicate=replicate)
+    raise InputError(hint + "; the log does not record the swapped decision's configuration")
 
 
 def branch_lines(provenance: Mapping[str, Any]) -> list[str]:
@@ -353,5 +482,7 @@ def branch_lines(provenance: Mapping[str, Any]) -> list[str]:
     ]
     if p.get("branch.replicate"):
         lines.append(f"replicate         {p.get('branch.replicate')}: {p.get('branch.reseeding')}")
+    if p.get("branch.state"):
+        lines.append(f"state from        {p.get('branch.state')}")
     lines.append(f"exact             {p.get('branch.exact')}")
     return lines

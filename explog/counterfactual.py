@@ -332,14 +332,70 @@ def gap_shares(rows: Sequence[Row]) -> list[tuple[str, str, str, float, str]]:
     return out
 
 
+def _tables(rows: Sequence[Row], mode: str) -> tuple[Any, Any]:
+    """The report's two tables (analysis.tables.TextTable: Markdown and LaTeX)."""
+    from analysis.tables import TextTable
+
+    main = TextTable(
+        header=(
+            "env",
+            "seed",
+            "own",
+            "step",
+            "coverage",
+            "metric",
+            "cost (s)",
+            "cost to 95% (s)",
+            "floor (s)",
+            "status",
+        ),
+        rows=[
+            (
+                r.env,
+                str(r.seed),
+                r.own,
+                str(r.step),
+                f"{r.coverage:.3f}",
+                r.metric,
+                _f(r.cost_s),
+                _f(r.cost_95_s),
+                _f(r.floor_s),
+                r.status,
+            )
+            for r in rows
+        ],
+        caption=(
+            f"Counterfactual decisions ({mode}): cost = branch minus parent exploration time "
+            "(and time to 95% coverage), simulated s; floor = sample std of the reseeded "
+            "replicates' differences, the noise a cost must exceed."
+        ),
+    )
+    shares = TextTable(
+        header=("log", "metric", "at or above", "share", "of"),
+        rows=[
+            (log, m, thr, f"{share:.2f}", basis) for log, m, thr, share, basis in gap_shares(rows)
+        ],
+        caption="Share of the total from decisions at or above a coverage.",
+    )
+    return main, shares
+
+
 def write_report(rows: Sequence[Row], out: Path, *, skipped: int, mode: str) -> None:
+    """``counterfactual.md``, ``.csv`` and ``.tex`` (and ``counterfactual_shares.tex``), the
+    regret figure as ``regret.png``, ``.svg`` and ``.pdf``; every file written atomically."""
+    import io
+
+    from analysis.tables import write_atomic
+
     out.mkdir(parents=True, exist_ok=True)
     fields = list(asdict(rows[0]).keys()) if rows else list(Row.__dataclass_fields__)
-    with open(out / "counterfactual.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields)
-        w.writeheader()
-        for r in rows:
-            w.writerow(asdict(r))
+    buffer = io.StringIO()
+    w = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow(asdict(r))
+    write_atomic(out / "counterfactual.csv", buffer.getvalue())
+    main, shares = _tables(rows, mode)
     lines = [
         f"# Counterfactual decisions ({mode})",
         "",
@@ -348,19 +404,10 @@ def write_report(rows: Sequence[Row], out: Path, *, skipped: int, mode: str) -> 
         "Cost = branch minus parent, in simulated seconds; floor = std of the reseeded "
         "replicates' differences (the noise a cost must exceed).",
         "",
-        "| env | seed | own | step | coverage | metric | cost (s) | cost to 95% (s) | floor (s) "
-        "| status |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        main.markdown(),
     ]
-    for r in rows:
-        lines.append(
-            f"| {r.env} | {r.seed} | {r.own} | {r.step} | {r.coverage:.3f} | {r.metric} | "
-            f"{_f(r.cost_s)} | {_f(r.cost_95_s)} | {_f(r.floor_s)} | {r.status} |"
-        )
     lines += ["", "## Share of the total from decisions above a coverage", ""]
-    lines += ["| log | metric | at or above | share | of |", "|---|---|---|---|---|"]
-    for log, m, thr, share, basis in gap_shares(rows):
-        lines.append(f"| {log} | {m} | {thr} | {share:.2f} | {basis} |")
+    lines.append(shares.markdown())
     lines += ["", "## Costliest decisions per run", ""]
     for log in sorted({r.log for r in rows}):
         rs = sorted(
@@ -371,17 +418,19 @@ def write_report(rows: Sequence[Row], out: Path, *, skipped: int, mode: str) -> 
             lines.append(
                 f"- {r.metric} at step {r.step} ({r.coverage:.1%}): {r.cost_s:+.1f} s; `{r.view}`"
             )
-    (out / "counterfactual.md").write_text("\n".join(lines) + "\n")
-    _figure(rows, out / "regret.png")
+    write_atomic(out / "counterfactual.md", "\n".join(lines) + "\n")
+    write_atomic(out / "counterfactual.tex", main.latex())
+    write_atomic(out / "counterfactual_shares.tex", shares.latex())
+    _figure(rows, out / "regret")
 
 
-def _figure(rows: Sequence[Row], path: Path) -> None:
-    import matplotlib
+def _figure(rows: Sequence[Row], stem: Path) -> None:
+    """Decision regret against the coverage at the decision, per metric, in the report
+    figures' formats (analysis.figures: PNG, SVG, PDF, no dates inside)."""
+    from analysis.figures import COLUMN_WIDTH_IN, FORMATS, pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(COLUMN_WIDTH_IN, 2.6))
     for m in sorted({r.metric for r in rows}):
         rs = [r for r in rows if r.metric == m and r.cost_s is not None]
         if not rs:
@@ -393,6 +442,7 @@ def _figure(rows: Sequence[Row], path: Path) -> None:
             fmt="o",
             label=m,
             capsize=2,
+            markersize=3,
         )
     ax.axhline(0.0, color="grey", lw=0.8)
     ax.set_xlabel("coverage at the decision")
@@ -400,5 +450,8 @@ def _figure(rows: Sequence[Row], path: Path) -> None:
     if ax.get_legend_handles_labels()[0]:
         ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, stem.with_suffix(FORMATS[0]), overwrite=True)
+    fig.set_layout_engine("none")  # laid out once: the other formats reuse the positions
+    for suffix in FORMATS[1:]:
+        save_figure(fig, stem.with_suffix(suffix), overwrite=True)
     plt.close(fig)

@@ -9,9 +9,11 @@ ended are submitted again; Ray retries the task on another worker.
 - ``inline``: one run after the other in this process (debugging, tests).
 - ``local``: a forkserver process pool, one process per run at a time (the default).
 - ``ray``: one Ray task per run (``ray`` is an optional extra, imported only here). With an
-  ``address`` it joins a running cluster; else it starts a local Ray instance with ``workers``
-  CPUs. Every node must see the output folder at the same path (a shared file system) and have
-  the same explog sources installed; a worker whose sources differ refuses the run.
+  ``address`` it joins a running cluster: ``HOST:PORT`` of its head (what ``ray start --head
+  --port PORT`` listens on; ``tests/test_ray_cluster.py``), or ``auto`` (the cluster started
+  on this machine); else it starts a local Ray instance with ``workers`` CPUs. Every node
+  must see the output folder at the same path (a shared file system) and have the same
+  explog sources installed; a worker whose sources differ refuses the run.
 """
 
 from __future__ import annotations
@@ -205,7 +207,11 @@ def run_ray(
     started_here = not ray.is_initialized()
     if started_here:
         if address:
-            ray.init(address=address, log_to_driver=False)
+            try:
+                ray.init(address=address, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                line = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                raise InputError(f"cannot join the Ray cluster at {address}: {line}") from None
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     if on_start is not None:

@@ -27,6 +27,7 @@ ALIASES = {
     "--time-cap-s": "--planner.time-cap-s",
     "--weights": "--prediction.weights-path",
     "--device": "--prediction.device",
+    "--log-scans": "--sensor.log-all-scans",
 }
 """Today's short flags (README, Makefile, scripts) -> the generated dotted option."""
 

@@ -124,7 +124,8 @@ def as_stored(log: LogData) -> LogData:
     """The log with its predictions reduced to the cells the current format stores (the
     others NaN, as a log of this format reads back) and without the scan beams (record
     schema 1.2 on): records of logs written in another record schema then compare with a new
-    log's on what both hold."""
+    log's on what both hold. ``coverage_observable`` of the status record (record schema 2.2
+    on) is left out for the same reason: an older log cannot hold it."""
     from recorder.codec import kept_cells
 
     steps = []
@@ -138,19 +139,10 @@ def as_stored(log: LogData) -> LogData:
             )
             st = replace(st, prediction=p)
         steps.append(replace(st, scan_ranges_m=None))
-    return replace(log, steps=steps)
-
-
-def resolve_weights(config: RunConfig, weights: Path | None) -> RunConfig:
-    """The configuration with the weights file to load (``weights`` overrides the log's)."""
-    from explorer.paths import resolve_data_path
-
-    path = resolve_data_path(weights if weights is not None else config.prediction.weights_path)
-    if not path.is_file():
-        raise InputError(
-            f"weights file {path} not found; pass --weights with the file the run used"
-        )
-    return replace(config, prediction=replace(config.prediction, weights_path=str(path)))
+    summary = log.summary
+    if summary is not None:
+        summary = replace(summary, coverage_observable=None)
+    return replace(log, steps=steps, summary=summary)
 
 
 def resimulate(
@@ -160,7 +152,8 @@ def resimulate(
 
     A log of an unfinished run is re-simulated one step past its last step, no further.
     """
-    from explog.service import load_predictor
+    from explog.branch import logged_branch
+    from explog.service import load_predictor, resolve_weights
     from explorer.rollout import rollout
     from explorer.world.floorplan import parse_plan
     from recorder import RunWriter
@@ -171,13 +164,29 @@ def resimulate(
         raise InputError(f"{log.path}: the logged configuration does not load ({exc})") from None
     plan = parse_plan(log.start.plan_json, source=f"{log.path} (embedded plan)")
     notes: list[str] = []
+    branch = logged_branch(log)
+    parent = config if branch is None else branch.parent
+    if branch is not None:
+        notes.append(
+            f"branched log: re-simulated as its parent ({parent.method}) up to decision "
+            f"{branch.at_step}, then the branch ({branch.mode}, {branch.config.method}"
+            + (f", replicate {branch.replicate}" if branch.replicate is not None else "")
+            + "), as explog branch ran it"
+        )
     predictor = None
-    if config.uses_prediction:
+    if config.uses_prediction or parent.uses_prediction:
         config = resolve_weights(config, weights)
         path = Path(config.prediction.weights_path)
         recorded = recorded_weights_sha256(log)
+        if branch is not None:
+            parent = replace(parent, prediction=config.prediction)
+            branch = replace(
+                branch,
+                parent=parent,
+                config=replace(branch.config, prediction=config.prediction),
+            )
         # The predictor hashes the bytes it is built from: the file is read and hashed once.
-        predictor = load_predictor(config, weights=path)
+        predictor = load_predictor(config if config.uses_prediction else parent, weights=path)
         assert predictor is not None
         found = predictor.weights_sha256
         if recorded is None:
@@ -195,8 +204,17 @@ def resimulate(
     def stop() -> bool:
         return limit is not None and seen > limit
 
+    # Snapshots exactly where the log has them: the same messages on every channel.
+    snapshots = bool(log.steps) and log.steps[0].snapshot is not None
     with RunWriter(out_dir, name="reproduced", rrd=False, overwrite=True) as writer:
-        for record in rollout(config, plan=plan, predictor=predictor, should_stop=stop):
+        for record in rollout(
+            parent,
+            plan=plan,
+            predictor=predictor,
+            should_stop=stop,
+            snapshots=snapshots,
+            branch=branch,
+        ):
             writer.write(record)
             if isinstance(record, StepRecord):
                 seen += 1

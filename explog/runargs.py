@@ -56,6 +56,9 @@ class RunArgs:
     """File stem of the log and the recording."""
     rrd: bool = True
     """Also write a Rerun recording."""
+    snapshots: bool = True
+    """Write each decision's state snapshot (/explog/snapshot, about 0.5 KB a step) so that
+    explog branch restores a decision instead of re-simulating the run up to it."""
     overwrite: bool = False
     """Replace a run already in --out."""
     progress: bool = True

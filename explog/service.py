@@ -18,6 +18,7 @@ Heavy modules (numpy, numba, torch, the recorder) are imported inside the functi
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from explorer.config import RunConfig, with_values
+from explorer.errors import InputError
 
 if TYPE_CHECKING:
     from explog.progress import RunProgress
@@ -116,7 +118,9 @@ def load_predictor(config: RunConfig, *, weights: Path | None = None) -> Predict
     from explorer.prediction.infer import Predictor
 
     torch.set_num_threads(1)  # docs/method.md section 9: one compute thread per run
-    return Predictor.load(path, device=config.prediction.device)
+    return Predictor.load(
+        path, device=config.prediction.device, mc_blocks=config.prediction.mc_dropout_blocks
+    )
 
 
 def prepare_run(
@@ -168,6 +172,7 @@ def run_experiment(
     *,
     name: str = "run",
     rrd: bool = True,
+    snapshots: bool = True,
     overwrite: bool = False,
     progress: bool = False,
     background: bool = True,
@@ -182,8 +187,9 @@ def run_experiment(
     process (on another core); sweeps, whose parallelism already comes from processes, write
     inline. ``live`` also streams the recording to a Rerun viewer (then the writer runs
     inline). ``plan`` (the plan embedded in the log of ``--from``) is explored instead of
-    loading ``config.env_path``. A run that fails before writing anything leaves no folder
-    behind.
+    loading ``config.env_path``. ``snapshots``: each decision's state snapshot goes into the
+    log (:mod:`explorer.snapshot`; ``explog branch`` restores it). A run that fails before
+    writing anything leaves no folder behind.
     """
     from explog.signals import stop_on_signals
     from recorder.writer import missing_folders, remove_empty
@@ -203,7 +209,7 @@ def run_experiment(
                 background=background,
                 live=live,
             )
-            return _explore(inputs, writer, stop, progress=progress, rrd=rrd)
+            return _explore(inputs, writer, stop, progress=progress, rrd=rrd, snapshots=snapshots)
     except BaseException:
         remove_empty(created)
         raise
@@ -216,6 +222,7 @@ def _explore(  # type: ignore[no-untyped-def]
     *,
     progress: bool,
     rrd: bool,
+    snapshots: bool = True,
 ) -> RunResult:
     """The rollout loop, writing every record; the writer is closed whatever happens."""
     import dataclasses
@@ -229,7 +236,11 @@ def _explore(  # type: ignore[no-untyped-def]
     bar = _progress(config, progress)
     try:
         for record in rollout(
-            config, plan=inputs.plan, predictor=inputs.predictor, should_stop=stop
+            config,
+            plan=inputs.plan,
+            predictor=inputs.predictor,
+            should_stop=stop,
+            snapshots=snapshots,
         ):
             if isinstance(record, RunStart):
                 record = dataclasses.replace(record, provenance=dict(inputs.provenance))
@@ -256,3 +267,17 @@ def _progress(config: RunConfig, enabled: bool) -> RunProgress | None:
     from explog.progress import RunProgress
 
     return RunProgress(config.method, config.planner.time_cap_s)
+
+
+def resolve_weights(config: RunConfig, weights: Path | None) -> RunConfig:
+    """The configuration with the weights file to load (``weights`` overrides the log's)."""
+    from explorer.paths import resolve_data_path
+
+    path = resolve_data_path(weights if weights is not None else config.prediction.weights_path)
+    if not path.is_file():
+        raise InputError(
+            f"weights file {path} not found; pass --weights with the file the run used"
+        )
+    return dataclasses.replace(
+        config, prediction=dataclasses.replace(config.prediction, weights_path=str(path))
+    )

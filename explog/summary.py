@@ -20,6 +20,12 @@ def _time(value: float | None, unit: str = "s") -> str:
     return "not reached" if value is None else f"{value:.1f} {unit}"
 
 
+def _observable(value: float | None) -> str:
+    if value is None:
+        return "- (not computed: interrupted)"
+    return f"{value:.4f} (of the observable free cells)"
+
+
 def termination_lines(s: RunSummary) -> list[str]:
     """Why the run ended and how it spent its last percent (``explog run`` and ``info``)."""
     e = s.end_game
@@ -43,6 +49,7 @@ def format_summary(result: RunResult) -> str:
         f"status            {s.status}",
         f"exploration time  {s.exploration_time_s:.1f} s (simulated)",
         f"coverage          {s.coverage:.4f}",
+        f"coverage (obs.)   {_observable(s.coverage_observable)}",
         f"decision steps    {s.decision_steps}",
         f"path length       {s.path_length_m:.2f} m",
         *termination_lines(s),

@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 from explorer import registry
 from explorer.errors import InputError
-from explorer.paths import SHIPPED_WEIGHTS
+from explorer.paths import SHIPPED_WEIGHTS, resolve_data_path
 
 WallModel = Literal["raster", "segment"]
 """What a sensor beam stops at (SensorConfig.wall_model)."""
@@ -143,6 +143,10 @@ class SensorConfig:
     a cell the ground truth marks occupied, noise moves it only within that cell) or
     ``segment`` (the plan's zero-thickness edges; a noisy hit on a wall near a cell boundary
     lands on either side of it, which leaves phantom frontiers; docs/method.md section 2)."""
+    log_all_scans: bool = False
+    """Log the ranges of every scan (10 Hz of simulated time), not only of the decision steps'
+    (``/explog/scan``, the ``/scan`` LaserScan and the Rerun recording's beams, each at its
+    scan's time); about 1 KB a scan more. Changes the log, not the run."""
 
     def __post_init__(self) -> None:
         _choices(self)
@@ -354,6 +358,58 @@ PredictionSource = Literal["network", "ground_truth"]
 PREDICTION_SOURCES: tuple[str, ...] = typing.get_args(PredictionSource)
 
 
+PredictionModel = Literal["cpu", "fast"]
+"""Named map-prediction configuration (PredictionConfig.model); the first is the default."""
+PREDICTION_MODEL_NAMES: tuple[str, ...] = typing.get_args(PredictionModel)
+
+
+DECODER_BLOCKS = 5
+"""Decoder blocks of the map predictor (explorer.prediction.model.UNet)."""
+
+
+@dataclass(frozen=True)
+class PredictionModelSpec:
+    """What a named prediction model fixes (datasets/models/MODEL_CARD.md describes each)."""
+
+    weights_path: str
+    """Its weights file (relative to the project root, as logged)."""
+    n_samples: int
+    """Its n_s, MC-dropout passes per frontier."""
+    mc_dropout_blocks: int
+    """Decoder blocks, counted from the last, that keep MC dropout (DECODER_BLOCKS: all)."""
+
+
+PREDICTION_MODELS: dict[str, PredictionModelSpec] = {
+    "cpu": PredictionModelSpec(SHIPPED_WEIGHTS, 10, DECODER_BLOCKS),
+    "fast": PredictionModelSpec(SHIPPED_WEIGHTS, 4, 1),
+}
+"""``cpu`` is the default and fixes nothing: its values are the fields' defaults and may be
+set (calibration at other n_s, other weights files). ``fast`` is chosen from measurements
+(datasets/models/MODEL_CARD.md, section fast): the cpu weights with MC dropout in the last
+decoder block only and n_s = 4; it fixes all three fields."""
+assert tuple(PREDICTION_MODELS) == PREDICTION_MODEL_NAMES
+_FIXED_BY_MODEL = ("weights_path", "n_samples", "mc_dropout_blocks")
+
+
+def _same_weights(a: str, b: str) -> bool:
+    return a == b or resolve_data_path(a) == resolve_data_path(b)
+
+
+def model_conflict(model: str, name: str, value: Any) -> InputError | None:
+    """The error for ``prediction.NAME = value`` set beside ``prediction.model = model``, or
+    None where the model fixes nothing or the value is the one it fixes."""
+    if model == PREDICTION_MODEL_NAMES[0] or name not in _FIXED_BY_MODEL:
+        return None
+    fixed = getattr(PREDICTION_MODELS[model], name)
+    same = _same_weights(str(value), fixed) if name == "weights_path" else value == fixed
+    if same:
+        return None
+    return InputError(
+        f"prediction.model={model} fixes prediction.{name} to {fixed}, got {value!r}: leave "
+        f"prediction.{name} out, or use prediction.model=cpu to set it"
+    )
+
+
 @dataclass(frozen=True)
 class PredictionConfig:
     """Neural map prediction used by the PI_* metrics."""
@@ -370,10 +426,41 @@ class PredictionConfig:
     ``ground_truth`` (the perfect predictor: the true occupancy, variance 0; PI_var1 and
     PI_var2 are refused with it, and a method that uses no prediction, without score_all,
     is refused too, since the setting would change nothing)."""
+    model: PredictionModel = "cpu"
+    """Named configuration of the predictor: ``cpu`` (weights_path, n_samples and
+    mc_dropout_blocks as set, by default the shipped network with MC dropout in every decoder
+    block, n_s = 10) or ``fast`` (the same weights, MC dropout in the last decoder block only,
+    n_s = 4: about a third of cpu's network time; it fixes those three fields and refuses
+    other values of them). Not logged at its default (cpu)."""
+    mc_dropout_blocks: int = DECODER_BLOCKS
+    """Decoder blocks, counted from the last, that keep MC dropout at inference (5: all, the
+    paper's); the earlier ones run once per frontier at dropout's expectation. Not logged at
+    its default."""
 
     def __post_init__(self) -> None:
         _choices(self)
         _positive(self, "n_samples")
+        if not (
+            isinstance(self.mc_dropout_blocks, int)
+            and 1 <= self.mc_dropout_blocks <= DECODER_BLOCKS
+        ):
+            raise InputError(
+                f"PredictionConfig.mc_dropout_blocks must be 1 to {DECODER_BLOCKS}, "
+                f"got {self.mc_dropout_blocks!r}"
+            )
+        if self.model != PREDICTION_MODEL_NAMES[0]:
+            spec = PREDICTION_MODELS[self.model]
+            # The fields' defaults read as unset (replaced by the model's values); an explicit
+            # other value is refused by with_values, which knows what was given.
+            for name in _FIXED_BY_MODEL:
+                if getattr(self, name) == getattr(_CPU_DEFAULTS, name):
+                    object.__setattr__(self, name, getattr(spec, name))
+                error = model_conflict(self.model, name, getattr(self, name))
+                if error is not None:
+                    raise error
+
+
+_CPU_DEFAULTS = PREDICTION_MODELS["cpu"]
 
 
 @dataclass(frozen=True)
@@ -436,8 +523,10 @@ class RunConfig:
         their hashes and sweep resume keys stay valid: when_shrunk is written as
         ``replan_when_shrunk = true``; ``replanning`` and a policy's own fields
         (REPLANNING_POLICIES) appear only for the policies added after (periodic).
-        ``prediction.source`` is left out at its default (``network``) for the same reason;
-        :meth:`from_dict` restores the default where it is missing.
+        ``prediction.source``, ``prediction.model`` and ``prediction.mc_dropout_blocks`` are
+        left out at their defaults (``network``, ``cpu``, 5) for the same reason, and so is
+        ``sensor.log_all_scans`` (``false``); :meth:`from_dict` restores the defaults where
+        they are missing.
         """
         out = dataclasses.asdict(self)
         planner = out["planner"]
@@ -451,6 +540,12 @@ class RunConfig:
             planner.update({name: own[name] for name in REPLANNING_POLICIES[policy]})
         if out["prediction"].get("source") == PREDICTION_SOURCES[0]:
             del out["prediction"]["source"]
+        if not out["sensor"]["log_all_scans"]:
+            del out["sensor"]["log_all_scans"]
+        if out["prediction"].get("model") == PREDICTION_MODEL_NAMES[0]:
+            del out["prediction"]["model"]
+        if out["prediction"].get("mc_dropout_blocks") == DECODER_BLOCKS:
+            del out["prediction"]["mc_dropout_blocks"]
         return out
 
     @staticmethod
@@ -513,6 +608,7 @@ def with_values(config: RunConfig, values: Mapping[str, Any]) -> RunConfig:
     unknown = [name for name in values if name not in known]
     if unknown:
         raise unknown_field(unknown[0])
+    values = _model_values(config, values)
     top: dict[str, Any] = {}
     nested: dict[str, dict[str, Any]] = {}
     for name, value in values.items():
@@ -525,6 +621,33 @@ def with_values(config: RunConfig, values: Mapping[str, Any]) -> RunConfig:
     for head, fields in nested.items():
         top[head] = dataclasses.replace(getattr(config, head), **fields)
     return dataclasses.replace(config, **top)
+
+
+def _model_values(config: RunConfig, values: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``values`` checked against the prediction model they (or ``config``) name.
+
+    A field the model fixes, given explicitly with another value, is refused (even the cpu
+    default: ``--prediction.model fast --prediction.n-samples 10`` is a conflict). Switching
+    back to ``cpu`` resets the fields the previous model fixed, unless they are given.
+    """
+    old = config.prediction.model
+    new = values.get("prediction.model", old)
+    if not isinstance(new, str) or new not in PREDICTION_MODELS:
+        return values  # _typed names the bad value
+    for name in _FIXED_BY_MODEL:
+        if f"prediction.{name}" in values:
+            error = model_conflict(new, name, values[f"prediction.{name}"])
+            if error is not None:
+                raise error
+    if new == old or old == PREDICTION_MODEL_NAMES[0]:
+        return values
+    defaults = PredictionConfig()
+    resets = {
+        f"prediction.{name}": getattr(defaults, name)
+        for name in _FIXED_BY_MODEL
+        if f"prediction.{name}" not in values
+    }
+    return {**values, **resets}
 
 
 def _typed(name: str, kind: Any, value: Any) -> Any:

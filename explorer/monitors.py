@@ -163,7 +163,18 @@ def _look_at(
 
 
 def scan_record(env: ExplorationEnv, step: int) -> ScanRecord:
-    return ScanRecord(sim_time_s=env.sim_time_s, step=step, pose=env.pose, coverage=env.coverage)
+    ranges = scan_ranges(env) if env.config.sensor.log_all_scans else None
+    return ScanRecord(
+        sim_time_s=env.sim_time_s, step=step, pose=env.pose, coverage=env.coverage, ranges_m=ranges
+    )
+
+
+def scan_ranges(env: ExplorationEnv) -> np.ndarray | None:
+    """(B,) float64 ranges of the latest scan, NaN where nothing was hit; None before one."""
+    scan = env.last_scan
+    if scan is None:
+        return None
+    return np.where(scan.hits, scan.ranges_m, np.nan).astype(np.float64)
 
 
 class PathWatch:

@@ -19,7 +19,7 @@ import numpy as np
 from explorer import registry
 from explorer.mapping.grid import GridGeometry
 
-RECORD_SCHEMA_VERSION = "2.1"
+RECORD_SCHEMA_VERSION = "2.2"
 """major.minor of the record layout; a reader refuses an unknown major version.
 
 1.1: compact prediction messages, Foxglove-ready channels; 1.2: scan beams in the step record.
@@ -28,8 +28,10 @@ unchecked MCAP metadata record into CRC-covered attachments. 2.1: a ``/scan``
 foxglove.LaserScan channel (the decision steps' beams); the prediction display grids on a
 log variance scale, predicted cells coloured; every step and status message carries the run
 id (configuration and plan sha256) that the reader checks against the run description and
-provenance; ``redecided`` among the goal ends (the periodic replanning policy). Older 2.x
-logs read the same records."""
+provenance; ``redecided`` among the goal ends (the periodic replanning policy). 2.2: the
+status carries ``coverage_observable``; a ``/prediction/areas`` foxglove.SceneUpdate channel
+(each frontier's predicted area outlined); with ``sensor.log_all_scans`` every scan's ranges
+(``/explog/scan`` and ``/scan``). Older 2.x logs read the same records."""
 
 
 @dataclass(frozen=True)
@@ -227,6 +229,36 @@ class GoalEnd(StrEnum):
 
 
 @dataclass(frozen=True)
+class StateSnapshot:
+    """The rollout's state at the start of a decision that its step record does not hold.
+
+    With the step record of the same decision (map, pose, sim time, latest beams, previous
+    goal end) it is everything the rollout carries there (:mod:`explorer.snapshot` captures
+    and restores it): the physics as the motion commands since the previous snapshot (the
+    pymunk space's contact cache and broad phase depend on its whole history, so the history
+    is replayed, not a body state set), the clock in ticks, the travelled distance, every
+    random stream's state, the goal attempt counters (given-up cells are those at
+    ``planner.max_goal_attempts``) and the end-game tracker. Goal monitors and the replanning
+    policy are made afresh for every goal, so at the start of a decision they hold nothing.
+    """
+
+    step: int
+    ticks: int  # scan periods simulated so far
+    path_length_m: float
+    yaw_rad: float  # the body's yaw (integrated by the controller, not pymunk)
+    motion: np.ndarray
+    """(N, 4) float64 vx_mps, vy_mps, omega_radps, dt_s of every World.advance call since the
+    previous snapshot (since the start for the first one)."""
+    rng_states: str  # JSON: numpy bit generator state by stream name
+    dropout_seed: int  # the dropout masks' seed (a replicate reseeds it)
+    attempt_cells: np.ndarray  # (M,) int64 flat indices of the cells with attempts > 0
+    attempt_counts: np.ndarray  # (M,) int16 their unsuccessful attempts
+    end_game_time_s: np.ndarray  # (3,) float64 first time at 90/95/99% coverage, NaN: not yet
+    end_game_path_m: np.ndarray  # (3,) float64 path length then, NaN: not yet
+    decisions_after_99: int
+
+
+@dataclass(frozen=True)
 class StepRecord:
     """One decision step: the state the planner saw and what it chose."""
 
@@ -247,6 +279,10 @@ class StepRecord:
     NaN where nothing was hit within the maximum range; None if not recorded. For viewers."""
     previous_goal_end: GoalEnd = GoalEnd.NONE  # why the previous step's goal ended
     relaxed_clearance: bool = False  # the goal was planned with the relaxed clearance
+    snapshot: StateSnapshot | None = None
+    """The rest of the rollout's state at the start of this decision (for ``explog branch``);
+    None where the run took none (``snapshots`` off, a log written before, a decision made
+    inside a pursuit)."""
 
 
 @dataclass(frozen=True)
@@ -257,6 +293,9 @@ class ScanRecord:
     step: int  # decision step the robot is executing
     pose: Pose2D
     coverage: float
+    ranges_m: np.ndarray | None = field(default=None, compare=False)
+    """(B,) float64 ranges of this scan's beams, as :attr:`StepRecord.scan_ranges_m`; only
+    with ``sensor.log_all_scans`` (None otherwise). Not part of ``==``."""
 
 
 @dataclass(frozen=True)
@@ -380,6 +419,10 @@ class RunSummary:
     frontiers_left: int = 0  # frontiers (of at least min_frontier_cells) at the end
     frontier_cells_left: int = 0
     end_game: EndGame = field(default_factory=EndGame)
+    coverage_observable: float | None = None
+    """Observed free cells over the observable free cells united with the observed ones
+    (:mod:`explorer.observable`), on the final map; None where it was not computed (an
+    interrupted run, a log before record schema 2.2)."""
 
 
 Record = RunStart | ScanRecord | StepRecord | RunSummary

@@ -32,6 +32,7 @@ from explorer.monitors import (
     RunOver,
     Stuck,
     at_time_cap,
+    scan_ranges,
     scan_record,
 )
 from explorer.planning.decision import Decision, decide
@@ -47,11 +48,13 @@ from explorer.records import (
     RunStatus,
     RunSummary,
     ScanRecord,
+    StateSnapshot,
     StepRecord,
     StepTimings,
     Termination,
 )
 from explorer.replanning import ReplanningPolicy, policy_for
+from explorer.snapshot import capture, restore, takes_snapshots
 from explorer.world.floorplan import Plan, load_plan
 
 
@@ -91,12 +94,21 @@ def rollout(
     predictor: MapPredictor | None = None,
     should_stop: Callable[[], bool] | None = None,
     branch: Branch | None = None,
+    snapshots: bool = False,
+    resume: tuple[Sequence[StepRecord], int] | None = None,
 ) -> Iterator[Record]:
     """Explore until nothing is left, the time cap, or ``should_stop()`` returns True.
 
     ``branch`` (:mod:`explorer.branching`): ``config`` is the parent's; each decision and
     its pursuit use ``branch.config_at(step)`` instead, and the branch's replicate reseeds the
-    streams just before decision ``branch.at_step``."""
+    streams just before decision ``branch.at_step``.
+
+    ``snapshots``: every decision's step record carries the state snapshot taken at its start
+    (:mod:`explorer.snapshot`; none under the periodic replanning policy). ``resume``: a
+    logged run's step records and a decision J with a snapshot (:func:`explorer.snapshot.chain`):
+    start from the state at the start of decision J (``config`` is that run's) instead of
+    from the start; the rollout then yields RunStart and the records from step J's on (the
+    caller has the earlier ones)."""
     wall0 = time.perf_counter()
     stop = should_stop if should_stop is not None else lambda: False
     plan = plan if plan is not None else load_plan(config.env_path)
@@ -129,19 +141,28 @@ def rollout(
     ended_on_step = False
     step = 0
     end_game = EndGameTracker()
-    # Start: the footprint is already free; one full turn in place, scanning.
-    env.scan()
-    yield end_game.scan(scan_record(env, step), env.path_length_m)
-    turn_ticks = math.ceil(
-        2 * math.pi / config.robot.angular_speed_radps / config.sensor.scan_period_s
-    )
-    spin = 2 * math.pi / turn_ticks
-    for _ in range(turn_ticks):
-        if stop():
-            break
-        env.tick(None, spin_rad=spin)
-        yield end_game.scan(scan_record(env, step), env.path_length_m)
     previous_end = GoalEnd.NONE
+    snapshots = snapshots and all(
+        takes_snapshots(c) for c in (config, *([branch.config] if branch else []))
+    )
+    if resume is not None:
+        restored = restore(env, resume[0], resume[1])
+        step, previous_end = restored.step, restored.previous_end
+        end_game.first = dict(restored.first)
+        end_game.decisions_after_99 = restored.decisions_after_99
+    else:
+        # Start: the footprint is already free; one full turn in place, scanning.
+        env.scan()
+        yield end_game.scan(scan_record(env, step), env.path_length_m)
+        turn_ticks = math.ceil(
+            2 * math.pi / config.robot.angular_speed_radps / config.sensor.scan_period_s
+        )
+        spin = 2 * math.pi / turn_ticks
+        for _ in range(turn_ticks):
+            if stop():
+                break
+            env.tick(None, spin_rad=spin)
+            yield end_game.scan(scan_record(env, step), env.path_length_m)
     parent = config
 
     def config_at(s: int) -> RunConfig:
@@ -174,11 +195,19 @@ def rollout(
                 f"simulated time reached planner.time_cap_s = {env.config.planner.time_cap_s:g} s"
             )
             break
+        snapshot: StateSnapshot | None = None
+        if snapshots and pending is None:  # a decision made in a pursuit has no state of its own
+            snapshot = end_game.snapshot(env, step)
+        elif not snapshots:
+            env.world.take_motion()  # nothing keeps the physics' history: keep it bounded
         planned = pending or decide_step(step)
         pending = None
         config = config_at(step)
         pc = config.planner
-        yield _step_record(env, step, planned, previous_end)
+        record = _step_record(env, step, planned, previous_end)
+        if snapshot is not None:
+            record = replace(record, snapshot=snapshot)
+        yield record
         frontiers, decision = planned.frontiers, planned.decision
         goal = decision.goal
         if goal is None:
@@ -220,6 +249,9 @@ def rollout(
         step += 1
     if not ended_on_step and status is not RunStatus.INTERRUPTED:
         left = _frontiers(env, config, excluded=None)
+    # Once, at the end (not in the loop): casting from every pose near an unobserved free cell
+    # costs up to seconds; an interrupted run skips it, so that a stop stays prompt.
+    observable = None if status is RunStatus.INTERRUPTED else _coverage_observable(env)
     yield RunSummary(
         status=status,
         exploration_time_s=env.sim_time_s,
@@ -232,6 +264,20 @@ def rollout(
         frontiers_left=left.count,
         frontier_cells_left=int(left.cells_ij.shape[0]),
         end_game=end_game.result(env.sim_time_s, env.path_length_m),
+        coverage_observable=observable,
+    )
+
+
+def _coverage_observable(env: ExplorationEnv) -> float:
+    """The run's coverage_observable on its final map (:mod:`explorer.observable`)."""
+    from explorer.observable import run_coverage_observable
+
+    config, cells = env.config, env.geometry.cells
+    return run_coverage_observable(
+        env.truth.occupied,
+        env.map.observed,
+        radius_cells=cells(config.robot.radius_m),
+        range_cells=cells(config.sensor.max_range_m),
     )
 
 
@@ -305,6 +351,10 @@ class EndGameTracker:
     def decision(self, coverage: float) -> None:
         if coverage >= 0.99:
             self.decisions_after_99 += 1
+
+    def snapshot(self, env: ExplorationEnv, step: int) -> StateSnapshot:
+        """The state snapshot at the start of decision ``step`` (with this tracker's)."""
+        return capture(env, step, first=self.first, decisions_after_99=self.decisions_after_99)
 
     def result(self, end_time_s: float, path_length_m: float) -> EndGame:
         def at(thr: float, k: int) -> float | None:
@@ -439,14 +489,7 @@ def _step_record(
         path_xy_m=decision.waypoints_xy_m,
         prediction=planned.prediction,
         timings_s=planned.timings_s,
-        scan_ranges_m=_scan_ranges(env),
+        scan_ranges_m=scan_ranges(env),
         previous_goal_end=previous_end,
         relaxed_clearance=decision.relaxed,
     )
-
-
-def _scan_ranges(env: ExplorationEnv) -> np.ndarray | None:
-    scan = env.last_scan
-    if scan is None:
-        return None
-    return np.where(scan.hits, scan.ranges_m, np.nan).astype(np.float64)

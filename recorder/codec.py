@@ -35,6 +35,7 @@ from explorer.records import (
     RunStatus,
     RunSummary,
     ScanRecord,
+    StateSnapshot,
     StepRecord,
     StepTimings,
     Termination,
@@ -42,6 +43,7 @@ from explorer.records import (
 )
 from recorder import schema
 from recorder.topics import EPOCH_NS, FRAME_ID, MAP_FIELDS, MAP_VALUE_FIELDS
+from recorder.wire import varint
 
 _GRID_TYPES = {
     np.dtype("<f4"): PackedElementField.FLOAT32,
@@ -355,13 +357,59 @@ def decode_step(
     )
 
 
+def encode_snapshot(snap: StateSnapshot) -> Any:
+    """The ``explog.Snapshot`` message of a decision's state snapshot (without the run id)."""
+    msg = schema.Snapshot(
+        step=int(snap.step),
+        ticks=int(snap.ticks),
+        path_length_m=float(snap.path_length_m),
+        yaw_rad=float(snap.yaw_rad),
+        rng_states=snap.rng_states,
+        dropout_seed=int(snap.dropout_seed),
+        decisions_after_99=int(snap.decisions_after_99),
+    )
+    array_to_proto(np.asarray(snap.motion, np.float64).reshape(-1, 4), msg.motion)
+    array_to_proto(np.asarray(snap.attempt_cells, np.int64), msg.attempt_cells)
+    array_to_proto(np.asarray(snap.attempt_counts, np.int16), msg.attempt_counts)
+    array_to_proto(np.asarray(snap.end_game_time_s, np.float64), msg.end_game_time_s)
+    array_to_proto(np.asarray(snap.end_game_path_m, np.float64), msg.end_game_path_m)
+    return msg
+
+
+def decode_snapshot(msg: Any) -> StateSnapshot:
+    return StateSnapshot(
+        step=msg.step,
+        ticks=msg.ticks,
+        path_length_m=msg.path_length_m,
+        yaw_rad=msg.yaw_rad,
+        motion=array_from_proto(msg.motion),
+        rng_states=msg.rng_states,
+        dropout_seed=msg.dropout_seed,
+        attempt_cells=array_from_proto(msg.attempt_cells),
+        attempt_counts=array_from_proto(msg.attempt_counts),
+        end_game_time_s=array_from_proto(msg.end_game_time_s),
+        end_game_path_m=array_from_proto(msg.end_game_path_m),
+        decisions_after_99=msg.decisions_after_99,
+    )
+
+
 def decode_scan(msg: Any) -> ScanRecord:
     return ScanRecord(
         sim_time_s=msg.sim_time_s,
         step=msg.step,
         pose=_pose_from_proto(msg.pose),
         coverage=msg.coverage,
+        ranges_m=array_from_proto(msg.ranges_m) if msg.HasField("ranges_m") else None,
     )
+
+
+def scan_ranges_bytes(ranges_m: np.ndarray) -> bytes:
+    """``explog.Scan`` field 5 (``ranges_m``) as wire bytes, appended to
+    :func:`recorder.wire.scan_bytes` (protobuf merges concatenated fields)."""
+    array = schema.Array()
+    array_to_proto(np.asarray(ranges_m, dtype=np.float64), array)
+    body = array.SerializeToString(deterministic=True)
+    return b"\x2a" + varint(len(body)) + body
 
 
 WALL_TIME = "wall_time_s"
@@ -423,11 +471,27 @@ def encode_status(summary: RunSummary) -> Any:
         frontiers_left=int(summary.frontiers_left),
         frontier_cells_left=int(summary.frontier_cells_left),
         decisions_after_99=int(e.decisions_after_99),
+        coverage_observable=(
+            math.nan if summary.coverage_observable is None else float(summary.coverage_observable)
+        ),
         **times,
     )
 
 
-def decode_status(msg: Any, wall_time_s: float) -> RunSummary:
+OBSERVABLE_SINCE = (2, 2)
+"""The record schema from which status messages carry coverage_observable."""
+
+
+def schema_since(version: str, since: tuple[int, int]) -> bool:
+    """Whether record schema ``version`` ("major.minor") is ``since`` or later."""
+    major, _, minor = version.partition(".")
+    return major.isdigit() and minor.isdigit() and (int(major), int(minor)) >= since
+
+
+def decode_status(msg: Any, wall_time_s: float, *, observable: bool = True) -> RunSummary:
+    """The run summary of a status message; ``observable``: the message has the
+    coverage_observable field (record schema 2.2 on; before, it reads None)."""
+    observed = float(msg.coverage_observable) if observable else math.nan
     times = {k: getattr(msg, k) for k in _END_GAME_TIMES}
     try:
         status = RunStatus(msg.status)
@@ -449,4 +513,5 @@ def decode_status(msg: Any, wall_time_s: float) -> RunSummary:
             decisions_after_99=msg.decisions_after_99,
             **{k: None if math.isnan(v) else v for k, v in times.items()},
         ),
+        coverage_observable=None if math.isnan(observed) else observed,
     )

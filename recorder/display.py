@@ -309,6 +309,26 @@ def prediction_areas(step: StepRecord, shape: tuple[int, int]) -> list[np.ndarra
     return out
 
 
+def prediction_areas_message(step: StepRecord, geometry: GridGeometry, ns: int) -> SceneUpdate:
+    """Each frontier's predicted area (:func:`prediction_areas`) as a closed line strip in its
+    frontier's colour (as on ``/planner/frontiers``), one entity, replacing the previous
+    step's: it tells predicted cells from observed ones where the colours alone do not."""
+    msg = SceneUpdate()
+    msg.deletions.add(type=1)  # ALL
+    set_timestamp(msg.deletions[0].timestamp, ns)
+    entity = msg.entities.add(frame_id=FRAME_ID, id="prediction_areas")
+    set_timestamp(entity.timestamp, ns)
+    res = float(geometry.resolution_m)
+    for f, loop in enumerate(prediction_areas(step, geometry.shape)):
+        line = entity.lines.add(type=0, thickness=_f32(0.5 * res), scale_invariant=False)
+        line.pose.orientation.w = 1.0
+        _set_color(line.color, PALETTE[f % len(PALETTE)])
+        x = _round32(geometry.origin_x_m + loop[:, 1] * res)
+        y = _round32(geometry.origin_y_m + loop[:, 0] * res)
+        line.MergeFromString(_LINE_POINTS.encode(len(loop), x=x, y=y, z=0.03))
+    return msg
+
+
 def prediction_grids(step: StepRecord, geometry: GridGeometry, ns: int) -> tuple[Any, Any]:
     """(mean, variance) as display foxglove.Grids, quantised to uint8 (the exact values are in
     ``/explog/prediction``): ``occupancy_pct`` in steps of 2 (0-100) and ``variance_log``

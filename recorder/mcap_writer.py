@@ -67,10 +67,12 @@ class McapSink:
         self._flush_every = flush_every_steps
         self._steps_since_flush = 0
         self._channels: dict[str, int] = {}
+        self._schema_ids: dict[str, int] = {}
         self._start: RunStart | None = None
         self._run_id = b""
         self._last_ns = 0
         self._scans: list[ScanRecord] = []
+        self._scan_laser_ns = -1  # log time of the last scan's /scan (sensor.log_all_scans)
         self._closed = False
 
     def _open(self) -> None:
@@ -89,17 +91,20 @@ class McapSink:
         self._writer.start(profile=topics.PROFILE, library=topics.LIBRARY)
 
     def _register_channels(self) -> None:
-        schema_ids: dict[str, int] = {}
         for topic, full_name in topics.SCHEMAS.items():
-            if full_name not in schema_ids:
-                schema_ids[full_name] = self._writer.register_schema(
-                    name=full_name, encoding=SchemaEncoding.Protobuf, data=_schema_data(full_name)
-                )
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic,
-                message_encoding=MessageEncoding.Protobuf,
-                schema_id=schema_ids[full_name],
+            self._register(topic, full_name)
+
+    def _register(self, topic: str, full_name: str) -> None:
+        schema_ids = self._schema_ids
+        if full_name not in schema_ids:
+            schema_ids[full_name] = self._writer.register_schema(
+                name=full_name, encoding=SchemaEncoding.Protobuf, data=_schema_data(full_name)
             )
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic,
+            message_encoding=MessageEncoding.Protobuf,
+            schema_id=schema_ids[full_name],
+        )
 
     def _put(self, topic: str, message: Any, ns: int, sequence: int) -> None:
         data = (
@@ -169,9 +174,28 @@ class McapSink:
             p, k = scan.pose, int(scan.step)
             x, y, yaw = float(p.x_m), float(p.y_m), float(p.yaw_rad)
             data = wire.scan_bytes(k, float(scan.sim_time_s), x, y, yaw, float(scan.coverage))
+            if scan.ranges_m is not None:  # sensor.log_all_scans
+                data += codec.scan_ranges_bytes(scan.ranges_m)
             self._put(topics.SCAN, data, ns, k)
             self._tf(ns, k, p)
+            if scan.ranges_m is not None:
+                self._laser_scan(scan.ranges_m, ns, k, of_scan=True)
         self._scans.clear()
+
+    def _laser_scan(self, ranges_m: Any, ns: int, step: int, *, of_scan: bool = False) -> None:
+        """/scan at ``ns``. With sensor.log_all_scans (``of_scan``) every scan has one, and a
+        decision step's scan is the scan written just before it at the same time: the step
+        then adds none. The first scan's also gets the (constant) camera transform, so that a
+        viewer can place the scans before the first decision step."""
+        assert self._start is not None
+        if of_scan:
+            if self._scan_laser_ns < 0:
+                self._sensor_tf(ns, step)
+            self._scan_laser_ns = ns
+        elif ns == self._scan_laser_ns:
+            return
+        scan = display.laser_scan_message(ranges_m, self._start.fov_rad, ns)
+        self._put(topics.LASER_SCAN, scan, ns, step)
 
     def step(self, step: StepRecord) -> None:
         start = self._start
@@ -182,6 +206,12 @@ class McapSink:
         geometry = start.geometry
         self._put(topics.TIMING, codec.encode_timing(k, step.timings_s), ns, k)
         self._put(topics.MAP, codec.encode_grid(step, geometry, ns), ns, k)
+        if step.snapshot is not None:
+            if topics.SNAPSHOT not in self._channels:  # optional: registered when first used
+                self._register(topics.SNAPSHOT, topics.OPTIONAL_SCHEMAS[topics.SNAPSHOT])
+            snapshot = codec.encode_snapshot(step.snapshot)
+            snapshot.run_id = self._run_id
+            self._put(topics.SNAPSHOT, snapshot, ns, k)
         # /robot/pose only at steps: /tf and /explog/scan carry the pose at the scan rate.
         p = step.pose
         x, y, yaw = float(p.x_m), float(p.y_m), float(p.yaw_rad)
@@ -200,9 +230,10 @@ class McapSink:
             mean, variance = display.prediction_grids(step, geometry, ns)
             self._put(topics.PRED_MEAN, mean, ns, k)
             self._put(topics.PRED_VARIANCE, variance, ns, k)
+            areas = display.prediction_areas_message(step, geometry, ns)
+            self._put(topics.PRED_AREAS, areas, ns, k)
         if step.scan_ranges_m is not None:
-            scan = display.laser_scan_message(step.scan_ranges_m, start.fov_rad, ns)
-            self._put(topics.LASER_SCAN, scan, ns, k)
+            self._laser_scan(step.scan_ranges_m, ns, k)
         message = codec.encode_step(step)
         message.run_id = self._run_id
         self._put(topics.STEP, message, ns, k)

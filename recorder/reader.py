@@ -37,6 +37,7 @@ from explorer.records import (
     RunStart,
     RunSummary,
     ScanRecord,
+    StateSnapshot,
     StepRecord,
     StepTimings,
 )
@@ -196,6 +197,7 @@ class _Collector:
         self.grids: dict[int, Grid] = {}
         self.predictions: dict[int, Any] = {}  # explog.Prediction, decoded with its step's map
         self.timings: dict[int, StepTimings] = {}
+        self.snapshots: dict[int, StateSnapshot] = {}
         self.scoped: dict[str, Counter[int]] = {
             t: Counter() for t in (*_STEP_SCOPED, *_PREDICTION_SCOPED)
         }
@@ -236,7 +238,7 @@ class _Collector:
         self.first_ns = m.log_time if self.first_ns is None else min(self.first_ns, m.log_time)
         self.last_ns = max(self.last_ns, m.log_time)
         topic = channel.topic
-        if topic not in topics.SCHEMAS:
+        if topic not in topics.ALL_SCHEMAS:
             return  # foreign channels are counted and skipped
         if self.status is not None and topic != topics.TIMING:
             raise self._bad(f"{topic} message after the status record")
@@ -281,6 +283,12 @@ class _Collector:
             self.order.append(("scan", len(self.scans) - 1))
         elif topic == topics.MAP:
             self._claim(m.sequence, self.grids, Grid.FromString(data), "/map")
+        elif topic == topics.SNAPSHOT:
+            msg = schema.Snapshot.FromString(data)
+            if msg.step != m.sequence:
+                raise self._bad(f"snapshot of step {msg.step} sent as step {m.sequence}")
+            self._same_run(msg.run_id, f"the snapshot of step {msg.step}")
+            self._claim(msg.step, self.snapshots, codec.decode_snapshot(msg), topic)
         elif topic == topics.PREDICTION:
             msg = schema.Prediction.FromString(data)
             self._claim(msg.step, self.predictions, msg, topic)
@@ -327,6 +335,7 @@ class _Collector:
             ("/map", self.grids),
             ("prediction", self.predictions),
             ("timing", self.timings),
+            ("snapshot", self.snapshots),
         )
         for name, held in held_by_step:
             extra = sorted(set(held) - set(range(n)))
@@ -366,7 +375,9 @@ class _Collector:
             if prediction_msg is not None:
                 prediction = codec.decode_prediction(prediction_msg, observed)
             timings = self.timings[msg.step]
-            out.append(codec.decode_step(msg, log_odds, observed, prediction, timings))
+            step = codec.decode_step(msg, log_odds, observed, prediction, timings)
+            snapshot = self.snapshots.get(msg.step)
+            out.append(step if snapshot is None else replace(step, snapshot=snapshot))
         return out
 
 
@@ -459,7 +470,7 @@ def read_log(path: Path | str) -> LogData:
     if state.data_end_seen and not state.data_crc_checked:
         raise _damaged(path, "data end record without its data section CRC")
     for channel in collector.channels.values():
-        expected = topics.SCHEMAS.get(channel.topic)
+        expected = topics.ALL_SCHEMAS.get(channel.topic)
         got = collector.schemas.get(channel.schema_id)
         if expected is not None and (got is None or got.name != expected):
             found = got.name if got is not None else "none"
@@ -471,7 +482,11 @@ def read_log(path: Path | str) -> LogData:
         steps = collector.steps()
         summary = None
         if collector.status is not None:
-            summary = codec.decode_status(collector.status, collector.wall_time_s)
+            summary = codec.decode_status(
+                collector.status,
+                collector.wall_time_s,
+                observable=codec.schema_since(start.record_schema_version, codec.OBSERVABLE_SINCE),
+            )
     except DecodeError as exc:
         raise _damaged(path, f"a message does not decode: {exc}") from None
     channels = {}

@@ -14,7 +14,8 @@ topic              type                               when
 /tf                tf2_msgs/msg/TFMessage             map -> base_link, every scan and step
 /tf_static         tf2_msgs/msg/TFMessage             base_link -> camera_link, once (latched)
 /map               nav_msgs/msg/OccupancyGrid         every step (latched): -1 unknown, 0-100 %
-/scan              sensor_msgs/msg/LaserScan          every step with beams (camera_link)
+/scan              sensor_msgs/msg/LaserScan          every step with beams (camera_link); every
+                                                      scan where the log has every scan's ranges
 /plan              nav_msgs/msg/Path                  every step
 /goal              geometry_msgs/msg/PoseStamped      every step with a goal
 /frontiers         visualization_msgs/msg/MarkerArray every step: cells (cube list), centroids
@@ -347,12 +348,17 @@ def export_ros2_bag(log_path: Path, out: Path, *, overwrite: bool = False) -> Ba
 
             first_ns = codec.log_time_ns(log.start_time_s)
             put("/tf_static", first_ns, m.tf(first_ns, "base_link", "camera_link", 0, 0, 0, 0.02))
+            scan_ns = -1  # the last scan's /scan (ranges of every scan, sensor.log_all_scans)
             for record in log.records():
                 if isinstance(record, ScanRecord):
                     ns = codec.log_time_ns(record.sim_time_s)
                     p = record.pose
                     put("/clock", ns, m.clock(ns))
                     put("/tf", ns, m.tf(ns, "map", "base_link", p.x_m, p.y_m, p.yaw_rad))
+                    if record.ranges_m is not None:
+                        scan = m.scan(record.ranges_m, start.fov_rad, start.max_range_m, ns)
+                        put("/scan", ns, scan)
+                        scan_ns = ns
                     continue
                 if not isinstance(record, StepRecord):
                     continue  # the start and the summary have no ROS counterpart here
@@ -362,7 +368,7 @@ def export_ros2_bag(log_path: Path, out: Path, *, overwrite: bool = False) -> Ba
                 put("/clock", ns, m.clock(ns))
                 put("/tf", ns, m.tf(ns, "map", "base_link", p.x_m, p.y_m, p.yaw_rad))
                 put("/map", ns, m.grid(step, geometry, ns))
-                if step.scan_ranges_m is not None:
+                if step.scan_ranges_m is not None and ns != scan_ns:  # not that scan again
                     scan = m.scan(step.scan_ranges_m, start.fov_rad, start.max_range_m, ns)
                     put("/scan", ns, scan)
                 put("/plan", ns, m.path(step.path_xy_m, ns))

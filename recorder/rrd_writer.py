@@ -22,7 +22,8 @@ wall-clock properties. Entities::
     world/robot/heading        Arrows3D along the robot's x (static)
     world/robot/camera         Pinhole: the depth camera's frustum (field of view, max range)
     world/scan                 LineStrips3D, the beams of the scan at each decision step (world
-                               frame); beams without a return end at the maximum range, greyed
+                               frame); beams without a return end at the maximum range, greyed;
+                               with sensor.log_all_scans also every scan's, on sim_time only
     world/trajectory/K         LineStrips3D, the driven path in segments of up to 100 poses
     world/path                 LineStrips3D, the planned path to the goal
     world/frontiers            Points3D, every frontier cell (small) and centroid (large)
@@ -256,6 +257,25 @@ def _file_batcher() -> rr.ChunkBatcherConfig:
     )
 
 
+def _beam_strips(
+    pose: Pose2D, ranges_m: np.ndarray, start: RunStart
+) -> tuple[np.ndarray, np.ndarray]:
+    """(B, 2, 3) beam segments from the pose in the world frame, and (B, 4) uint8 colours:
+    blue to a return, grey to the maximum range where there was none."""
+    ranges = np.asarray(ranges_m, dtype=np.float64)
+    n = len(ranges)
+    k = np.arange(n, dtype=np.float64)
+    fov = start.fov_rad
+    angles = pose.yaw_rad - fov / 2 + (k + 0.5) * (fov / n)
+    hit = np.isfinite(ranges)
+    reach = np.where(hit, ranges, start.max_range_m)
+    z = np.full(n, 0.02)
+    origin = np.column_stack([np.full(n, pose.x_m), np.full(n, pose.y_m), z])
+    end = np.column_stack([pose.x_m + reach * np.cos(angles), pose.y_m + reach * np.sin(angles), z])
+    colors = np.where(hit[:, None], _BEAM_HIT, _BEAM_MISS).astype(np.uint8)
+    return np.stack([origin, end], axis=1), colors
+
+
 class RrdSink:
     """Writes records to a Rerun recording saved at ``path`` (the caller renames it), and to a
     viewer too if ``live`` is given. The stream opens at :meth:`start` (its id comes from the
@@ -275,6 +295,8 @@ class RrdSink:
         self._last_xy: tuple[float, float] | None = None
         self._segments = 0
         self._pending: list[tuple[int, int, float, float, float, float, bool]] = []
+        # Beams of the buffered scans (sensor.log_all_scans): log time, segments, colours.
+        self._pending_beams: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._closed = False
         self.url: str | None = None
         """The gRPC proxy the live stream goes to (with ``live``)."""
@@ -389,6 +411,7 @@ class RrdSink:
     def _send_pending(self) -> None:
         """Robot and coverage of the buffered scans and steps, as columns: one call per entity
         for many rows (a Rerun log call costs tens of microseconds, a scan ~1 ms to simulate)."""
+        self._send_beams()
         if not self._pending:
             return
         rows = np.asarray(self._pending, dtype=np.float64)
@@ -438,8 +461,29 @@ class RrdSink:
         )
         self._segments += 1
 
+    def _send_beams(self) -> None:
+        """Every buffered scan's beams (sensor.log_all_scans) on ``sim_time`` only, at the
+        scan's time, so that they start at the robot's pose of that scan; the step timeline
+        keeps the decision steps' beams."""
+        if not self._pending_beams:
+            return
+        beams, self._pending_beams = self._pending_beams, []
+        ns = np.array([b[0] for b in beams], dtype=np.int64)
+        self._stream.send_columns(
+            "world/scan",
+            [rr.TimeColumn("sim_time", duration=ns.astype("timedelta64[ns]"))],
+            rr.LineStrips3D.columns(
+                strips=np.concatenate([b[1] for b in beams]),
+                colors=np.concatenate([b[2] for b in beams]),
+            ).partition([len(b[1]) for b in beams]),
+        )
+
     def scan(self, scan: ScanRecord) -> None:
         self._buffer_pose(scan.step, scan.sim_time_s, scan.pose, scan.coverage, decision=False)
+        if scan.ranges_m is not None:  # sensor.log_all_scans
+            assert self._start is not None
+            strips, colors = _beam_strips(scan.pose, scan.ranges_m, self._start)
+            self._pending_beams.append((time_ns(scan.sim_time_s), strips, colors))
 
     def step(self, step: StepRecord) -> None:
         start = self._start
@@ -530,20 +574,7 @@ class RrdSink:
         """The scan's beams as segments from the robot, blue to a return, grey to the maximum
         range where there was none."""
         assert self._rec is not None
-        ranges = np.asarray(ranges_m, dtype=np.float64)
-        n = len(ranges)
-        k = np.arange(n, dtype=np.float64)
-        fov = start.fov_rad
-        angles = pose.yaw_rad - fov / 2 + (k + 0.5) * (fov / n)
-        hit = np.isfinite(ranges)
-        reach = np.where(hit, ranges, start.max_range_m)
-        z = np.full(n, 0.02)
-        origin = np.column_stack([np.full(n, pose.x_m), np.full(n, pose.y_m), z])
-        end = np.column_stack(
-            [pose.x_m + reach * np.cos(angles), pose.y_m + reach * np.sin(angles), z]
-        )
-        colors = np.where(hit[:, None], _BEAM_HIT, _BEAM_MISS).astype(np.uint8)
-        strips = np.stack([origin, end], axis=1)
+        strips, colors = _beam_strips(pose, ranges_m, start)
         self._stream.log("world/scan", rr.LineStrips3D(strips, colors=colors))
 
     def _prediction(self, step: StepRecord, geometry: GridGeometry) -> None:

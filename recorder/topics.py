@@ -49,6 +49,7 @@ FOV = "/robot/fov"
 PRED_MEAN = "/prediction/mean"
 PRED_VARIANCE = "/prediction/variance"
 LASER_SCAN = "/scan"
+PRED_AREAS = "/prediction/areas"
 
 SCHEMAS: dict[str, str] = {
     STEP: "explog.Step",
@@ -66,8 +67,17 @@ SCHEMAS: dict[str, str] = {
     PRED_MEAN: "foxglove.Grid",
     PRED_VARIANCE: "foxglove.Grid",
     LASER_SCAN: "foxglove.LaserScan",  # schema 2.1 on; last, so earlier channel ids stay
+    PRED_AREAS: "foxglove.SceneUpdate",  # schema 2.2 on
 }
 """Topic -> protobuf full name, in channel registration order (channel id = position + 1)."""
+
+SNAPSHOT = "/explog/snapshot"
+OPTIONAL_SCHEMAS: dict[str, str] = {SNAPSHOT: "explog.Snapshot"}
+"""Channels a log holds only when its run wrote them (state snapshots: ``explog run
+--snapshots``, the default): registered with the first message, after every channel of
+:data:`SCHEMAS` (so the snapshot channel id is ``len(SCHEMAS) + 1``). A log without them
+reads the same; readers that predate them skip the channel as a foreign one."""
+ALL_SCHEMAS: dict[str, str] = {**SCHEMAS, **OPTIONAL_SCHEMAS}
 
 NONDETERMINISTIC = frozenset({TIMING})
 """Topics whose payloads hold wall-clock values."""

@@ -1,6 +1,6 @@
 """The bad inputs of issue 26, one builder each: (id, explog arguments, folder that must not
 be left behind). Shared by tests/test_hardening_inputs.py (in-process) and the campaign
-(``python -m tests.campaign``: subprocesses with a hang timeout)."""
+(``python -m tests.reliability``: subprocesses with a hang timeout)."""
 
 from __future__ import annotations
 

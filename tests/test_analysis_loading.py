@@ -79,6 +79,22 @@ def test_viewpoints_reproduce_the_runs_own_choice(frames) -> None:
     assert own["chosen"].sum() == len(read_log(ALL).steps) - 1
     per_step = vp.group_by("step", "metric").agg(pl.col("metric_choice").sum())
     assert set(per_step["metric_choice"]) <= {0, 1}
+    # The offline comparison values the frontiers by the same rule: for the run's own metric its
+    # best frontier is the logged goal's, at the logged utility, and the run has no regret.
+    from analysis import compare
+
+    fv = compare.frontier_values(vp.filter(pl.col("metric") == "PI_m"))
+    for st in read_log(ALL).steps:
+        if st.goal is None:
+            continue
+        mine = fv.filter(pl.col("step") == st.step).sort("frontier")
+        utilities = mine["frontier_utility"].to_list()
+        best = utilities.index(max(utilities))
+        assert mine["frontier"][best] == st.goal.frontier_index, st.step
+        assert utilities[best] == pytest.approx(st.goal.utility, rel=1e-12), st.step
+    regret = compare.regret(compare.decisions(vp, frames.runs))
+    own_regret = regret.filter(pl.col("metric") == "PI_m")
+    assert len(own_regret) == own["chosen"].sum() and (own_regret["regret"] == 0.0).all()
 
 
 def test_second_load_reads_the_cache_not_the_log(tmp_path, monkeypatch) -> None:

@@ -86,10 +86,18 @@ def test_network_budget_is_what_the_3x_target_leaves_the_network() -> None:
 
 def test_study_runs_a_tiny_plan() -> None:
     result = run_study(
-        ["tests/data/two_rooms.json"], ["I_m", "PI_m"], progress=False, time_cap_s=15.0
+        ["tests/data/two_rooms.json"],
+        ["I_m", "PI_m"],
+        progress=False,
+        time_cap_s=15.0,
+        models=("cpu", "fast"),
     )
-    by = {r.method: r for r in result.runs}
-    assert set(by) == {"I_m", "PI_m"}
+    by = {r.label: r for r in result.runs}
+    assert set(by) == {"I_m", "PI_m", "PI_m (fast)"}
+    assert by["PI_m (fast)"].model == "fast" and by["PI_m (fast)"].predicted_frontiers > 0
+    text = result.format()
+    assert "3x target per plan, side by side" in text
+    assert set(result.ratios("two_rooms")) == {"cpu", "fast"}
     for r in [*result.runs, *result.calibration.values()]:
         assert r.steps == len(r.cycle_s) == len(r.step_s) > 0
         assert sum(r.cycle_s) <= r.wall_s + 1e-9

@@ -6,8 +6,11 @@ method leaves the steps before K untouched and decides K with that method.
 
 The parents are written here: closets.json with ``planner.max_goal_attempts = 1`` (I_m, seed 0:
 14 decisions whose goals end ``stuck`` and ``given_up``, the run stalls with ``given_up``) and
-two_rooms.json with PI_m (3 decisions, the network). The default suite branches the closets run
-at every decision and the PI_m run at one; ``-m branch_slow`` branches both at every decision.
+two_rooms.json with PI_m (3 decisions, the network), both written with state snapshots (the
+default), and the closets run once more without them. The default suite branches the closets run
+at every decision from its snapshots and by re-simulation (the log without them), and the PI_m
+run at every decision from its snapshots; ``-m branch_slow`` also re-simulates the PI_m run at
+every decision.
 """
 
 from __future__ import annotations
@@ -27,9 +30,11 @@ from recorder.compare import first_difference
 DATA = Path(__file__).parent / "data"
 
 
-def _parent(tmp: Path, env: str, method: str, **values: object) -> Path:
+def _parent(tmp: Path, env: str, method: str, snapshots: bool = True, **values: object) -> Path:
     config = service.build_config(DATA / env, method, 0, **values)
-    result = service.run_experiment(config, tmp / "parent", rrd=False, background=False)
+    result = service.run_experiment(
+        config, tmp / "parent", rrd=False, background=False, snapshots=snapshots
+    )
     return result.mcap_path
 
 
@@ -44,18 +49,43 @@ def closets(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
+def closets_replay(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The closets run written without snapshots (as logs before them were)."""
+    return _parent(
+        tmp_path_factory.mktemp("closets_replay"),
+        "closets.json",
+        "I_m",
+        snapshots=False,
+        planner__max_goal_attempts=1,
+    )
+
+
+@pytest.fixture(scope="module")
 def rooms_pi(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _parent(tmp_path_factory.mktemp("rooms_pi"), "two_rooms.json", "PI_m")
 
 
-def _same_at_every_step(parent: Path, tmp: Path, steps: list[int] | None = None) -> int:
+def _same_at_every_step(
+    parent: Path, tmp: Path, steps: list[int] | None = None, *, use_snapshot: bool = True
+) -> int:
     log = read_log(parent)
     ks = list(range(len(log.steps))) if steps is None else steps
     score_all = bool(log.start.config["score_all"])
+    snapshots = log.steps[0].snapshot is not None
     for k in ks:
         out = tmp / f"k{k}"
-        result = run_branch(parent, at_step=k, out_dir=out, score_all=score_all, rrd=False, log=log)
+        result = run_branch(
+            parent,
+            at_step=k,
+            out_dir=out,
+            score_all=score_all,
+            rrd=False,
+            log=log,
+            use_snapshot=use_snapshot,
+        )
         assert result.exact and result.changed == "nothing"
+        # Restored from decision K's own snapshot, or re-simulated from the start.
+        assert result.restored_at == (k if snapshots and use_snapshot else None)
         found, count = first_difference(parent, result.mcap_path)
         assert found is None, f"branch at {k}: {found.describe()}"
         assert count > 0
@@ -76,16 +106,44 @@ def test_closets_parent_has_stuck_and_given_up_ends(closets: Path) -> None:
 def test_branch_with_the_same_settings_is_the_parent_at_every_step(
     closets: Path, tmp_path: Path
 ) -> None:
+    """From the snapshot of every decision (stuck and given_up ends among them)."""
+    assert all(st.snapshot is not None for st in read_log(closets).steps)
     assert _same_at_every_step(closets, tmp_path) == 14
 
 
+def test_branch_of_a_log_without_snapshots_replays_the_prefix(
+    closets_replay: Path, tmp_path: Path
+) -> None:
+    """A log without snapshots (older logs, --no-snapshots) branches by re-simulation."""
+    log = read_log(closets_replay)
+    assert all(st.snapshot is None for st in log.steps)
+    assert "/explog/snapshot" not in log.channels
+    assert _same_at_every_step(closets_replay, tmp_path) == 14
+
+
+def test_snapshots_change_no_other_message(closets: Path, closets_replay: Path) -> None:
+    from recorder import topics
+    from recorder.compare import first_difference
+
+    found, count = first_difference(
+        closets_replay, closets, skip=frozenset({topics.TIMING, topics.SNAPSHOT})
+    )
+    assert found is None and count > 0
+
+
 def test_branch_of_a_network_run_is_the_parent(rooms_pi: Path, tmp_path: Path) -> None:
-    assert _same_at_every_step(rooms_pi, tmp_path, steps=[1]) == 1
+    """PI_m from the snapshot of every decision."""
+    assert _same_at_every_step(rooms_pi, tmp_path) == len(read_log(rooms_pi).steps)
+
+
+def test_branch_of_a_network_run_by_replay(rooms_pi: Path, tmp_path: Path) -> None:
+    assert _same_at_every_step(rooms_pi, tmp_path, steps=[1], use_snapshot=False) == 1
 
 
 @pytest.mark.branch_slow
-def test_branch_of_a_network_run_at_every_step(rooms_pi: Path, tmp_path: Path) -> None:
-    assert _same_at_every_step(rooms_pi, tmp_path) == len(read_log(rooms_pi).steps)
+def test_branch_of_a_network_run_at_every_step_by_replay(rooms_pi: Path, tmp_path: Path) -> None:
+    n = len(read_log(rooms_pi).steps)
+    assert _same_at_every_step(rooms_pi, tmp_path, use_snapshot=False) == n
 
 
 def _another_method(closets: Path, tmp_path: Path, steps: list[int] | None) -> int:
@@ -229,8 +287,17 @@ def test_counterfactual_report_and_resume(closets: Path, tmp_path: Path) -> None
     (row,) = rows
     assert row.cost_s is not None and row.floor_s is not None
     assert row.branch_time_s == pytest.approx(row.parent_time_s + row.cost_s)
-    for name in ("counterfactual.md", "counterfactual.csv", "regret.png"):
-        assert (out / name).is_file()
+    for name in (
+        "counterfactual.md",
+        "counterfactual.csv",
+        "counterfactual.tex",
+        "counterfactual_shares.tex",
+        "regret.png",
+        "regret.svg",
+        "regret.pdf",
+    ):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert "\\begin{tabular}" in (out / "counterfactual.tex").read_text()
     markers = sorted(out.rglob("DONE.json"))
     assert len(markers) == 2  # the swap branch and one replicate
     before = [m.stat().st_mtime_ns for m in markers]
@@ -239,3 +306,135 @@ def test_counterfactual_report_and_resume(closets: Path, tmp_path: Path) -> None
     )
     assert again == rows
     assert [m.stat().st_mtime_ns for m in markers] == before  # resumed: nothing rerun
+
+
+def test_a_branched_log_opens_as_any_log(closets: Path, tmp_path: Path) -> None:
+    """info prints the provenance, verify passes, replay builds a recording (issue 23)."""
+    from typer.testing import CliRunner
+
+    from explog.cli import app
+    from explorer.io import sha256_file
+
+    result = run_branch(closets, at_step=4, out_dir=tmp_path / "b", method="I_v", rrd=True)
+    assert result.rrd_path is not None and result.rrd_path.is_file()
+    runner = CliRunner()
+    info = runner.invoke(app, ["info", str(result.mcap_path)])
+    assert info.exit_code == 0, info.output
+    assert f"sha256 {sha256_file(closets)[:12]}" in info.output
+    assert "branched at       decision 4 (takeover)" in info.output
+    assert "method: I_m -> I_v" in info.output
+    assert "state from        snapshot of decision 4" in info.output
+    assert "/explog/snapshot" in info.output
+    verify = runner.invoke(app, ["verify", str(result.mcap_path)])
+    assert verify.exit_code == 0 and verify.output.startswith("ok "), verify.output
+    rrd = tmp_path / "replayed.rrd"
+    replay = runner.invoke(app, ["replay", str(result.mcap_path), "--rrd", str(rrd)])
+    assert replay.exit_code == 0, replay.output
+    assert rrd.is_file() and rrd.stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs"),
+    [
+        {"at_step": 4, "method": "I_v"},
+        {"at_step": 2, "method": "I_v", "mode": "swap", "replicate": 0},
+    ],
+)
+def test_reproduce_of_a_branched_log_is_bit_for_bit(
+    closets: Path, tmp_path: Path, kwargs: dict
+) -> None:
+    """explog reproduce follows the branch's provenance: the parent up to K, then the branch,
+    without the parent's log (moved away here)."""
+    import shutil
+
+    from explog.reproduce import reproduce_log
+
+    parent = tmp_path / "parent.mcap"
+    shutil.copy(closets, parent)
+    result = run_branch(parent, out_dir=tmp_path / "b", rrd=False, **kwargs)
+    parent.unlink()
+    found = reproduce_log(result.mcap_path)
+    assert found.ok and found.mode == "exact" and found.compared == "messages", found.describe()
+    text = found.describe()
+    assert "bit for bit" in text and "branched log" in text
+
+
+def test_a_branched_log_without_its_configurations_names_its_parent(
+    closets: Path, tmp_path: Path
+) -> None:
+    """Branched logs whose provenance predates the recorded configurations: the parent's log
+    when it is where the provenance says, else one line saying how to reproduce it."""
+    from dataclasses import replace
+
+    from explog.branch import logged_branch
+
+    result = run_branch(closets, at_step=3, out_dir=tmp_path / "b", method="I_v", rrd=False)
+    log = read_log(result.mcap_path)
+    full = logged_branch(log)
+    assert full is not None and full.config.method == "I_v" and full.parent.method == "I_m"
+    p = {
+        k: v
+        for k, v in log.start.provenance.items()
+        if k not in ("branch.parent_config", "branch.config")
+    }
+    old = replace(log, start=replace(log.start, provenance=p))
+    assert logged_branch(old) == full
+    gone = replace(log, start=replace(log.start, provenance={**p, "branch.parent_log": "x.mcap"}))
+    with pytest.raises(InputError, match="reproduce its parent with `explog reproduce x.mcap`"):
+        logged_branch(gone)
+    assert logged_branch(read_log(closets)) is None
+
+
+def test_an_interrupted_counterfactual_resumes_without_redoing_finished_branches(
+    closets: Path, tmp_path: Path
+) -> None:
+    """explog counterfactual killed (SIGKILL) after its first finished branch: the rerun keeps
+    that branch (its marker untouched) and runs only the others."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from explog.counterfactual import counterfactual
+
+    out = tmp_path / "report"
+    args = [sys.executable, "-m", "explog", "counterfactual", str(closets), "--out", str(out)]
+    args += ["--steps", "2,4,6,8", "--methods", "I_v", "--executor", "inline"]
+    proc = subprocess.Popen(
+        args, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not list(out.rglob("DONE.json")):
+            assert proc.poll() is None, "the counterfactual ended before it was killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    before = {m: m.stat().st_mtime_ns for m in out.rglob("DONE.json")}
+    assert 1 <= len(before) < 4
+    assert not (out / "counterfactual.md").exists()  # the report comes at the end
+    rows, _ = counterfactual([closets], out, steps="2,4,6,8", methods=("I_v",), executor="inline")
+    assert len(rows) == 4 and all(r.cost_s is not None for r in rows)
+    after = {m: m.stat().st_mtime_ns for m in out.rglob("DONE.json")}
+    assert len(after) == 4
+    assert all(after[m] == t for m, t in before.items())  # finished branches not redone
+
+
+@pytest.mark.slow
+def test_counterfactual_on_a_local_ray_instance(closets: Path, tmp_path: Path) -> None:
+    """--executor ray on a tiny case: the same rows as inline."""
+    from explog.counterfactual import counterfactual
+
+    notes: list[str] = []
+    kwargs = {"steps": "8", "methods": ("I_v",)}
+    rows, _ = counterfactual(
+        [closets], tmp_path / "ray", executor="ray", workers=1, on_note=notes.append, **kwargs
+    )
+    assert any(n.startswith("ray: ") for n in notes)
+    inline, _ = counterfactual([closets], tmp_path / "inline", executor="inline", **kwargs)
+    assert [(r.step, r.metric, r.cost_s) for r in rows] == [
+        (r.step, r.metric, r.cost_s) for r in inline
+    ]

@@ -88,6 +88,7 @@ def test_dotted_options_set_any_field_and_aliases_still_work(tmp_path: Path) -> 
         "--time-cap-s",
         "--weights",
         "--device",
+        "--log-scans",
     }
 
 

@@ -54,6 +54,13 @@ def test_run_writes_log_and_recording_and_prints_summary(
     ):
         assert key in result.output
     assert "finished" in result.output
+    # the observable coverage the rollout computed at the end, as the log's summary has it
+    line = next(x for x in result.output.splitlines() if x.startswith("coverage (obs.)"))
+    from recorder import read_log
+
+    summary = read_log(out / "run.mcap").summary
+    assert summary is not None and summary.coverage_observable is not None
+    assert float(line.split()[2]) == round(summary.coverage_observable, 4) > 0.99
     assert (out / "run.mcap").is_file() and (out / "run.rrd").is_file()
     assert not list(out.glob("*.partial"))
 

@@ -86,3 +86,57 @@ def test_nan_values_follow_the_stated_rule() -> None:
     value = np.array([np.nan, 1.0, 2.0])
     choice = choose_goal(frontier, value, lambda k: 0.0, distance_weight_per_m=0.05)
     assert choice is not None and choice.viewpoint_index == 0
+
+
+def test_the_offline_comparison_values_frontiers_at_the_planners_viewpoints() -> None:
+    """analysis.compare.frontier_values picks each frontier's viewpoint by the goal rule's own
+    function (ties and NaN included), so its best frontier is choose_goal's."""
+    import polars as pl
+
+    from analysis import compare
+    from analysis.frames import VIEWPOINT_SCHEMA
+    from explorer.planning.goal import best_viewpoints
+
+    rng = np.random.default_rng(27)
+    lam = 0.1
+    rows = []
+    expected = {}
+    for step in range(200):
+        n = int(rng.integers(1, 10))
+        frontier = np.sort(rng.integers(0, 4, n))
+        value = rng.integers(0, 3, n).astype(np.float64) if step % 2 else rng.random(n)
+        if step % 5 == 0:
+            value[rng.integers(0, n)] = np.nan
+        cost = rng.integers(0, 3, n).astype(np.float64)
+        utility = value * np.exp(-lam * cost)
+        goal = choose_goal(frontier, value, cost.__getitem__, distance_weight_per_m=lam)
+        assert goal is not None
+        expected[step] = (goal, dict(best_viewpoints(frontier, value)), utility)
+        for k in range(n):
+            rows.append(
+                {
+                    **{c: None for c in VIEWPOINT_SCHEMA},
+                    "log": "x",
+                    "step": step,
+                    "viewpoint": k,
+                    "frontier": int(frontier[k]),
+                    "metric": "I_m",
+                    "value": float(value[k]),
+                    "path_cost_m": float(cost[k]),
+                    "utility": float(utility[k]),
+                }
+            )
+    vp = pl.DataFrame(rows, schema=VIEWPOINT_SCHEMA).sample(fraction=1.0, shuffle=True, seed=1)
+    fv = compare.frontier_values(vp)
+    for step, (goal, best, utility) in expected.items():
+        mine = fv.filter(pl.col("step") == step).sort("frontier")
+        assert mine["frontier"].to_list() == sorted(best), step
+        got = mine["frontier_utility"].to_numpy()
+        want = np.array([utility[best[f]] for f in sorted(best)])
+        assert np.array_equal(got, want, equal_nan=True), step
+        # The first largest utility (a NaN best first wins, as in choose_goal) is the goal.
+        top = -1
+        for i, u in enumerate(got):
+            if top < 0 or u > got[top]:
+                top = i
+        assert mine["frontier"][top] == goal.frontier_index, step

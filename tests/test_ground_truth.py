@@ -171,8 +171,30 @@ def test_observable_coverage_reads_one_when_only_sealed_pockets_are_left(tmp_pat
     summary = records[-1]
     assert isinstance(summary, RunSummary) and summary.status == "finished"
     assert summary.coverage < 0.96  # the closet's 48 free cells were never seen
+    assert summary.coverage_observable == pytest.approx(1.0)  # the rollout's, at the end
+    # and the analysis's own, for logs without it (no summary here)
     log = SimpleNamespace(start=start, steps=[r for r in records if isinstance(r, StepRecord)])
     assert log_coverage_observable(log) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_run_coverage_observable_equals_the_whole_observable_set(seed: int) -> None:
+    """The rollout asks only about the free cells its map did not observe, from the poses
+    within reach of one: the same value as from the whole observable set."""
+    from explorer.observable import coverage_observable, observable_free, run_coverage_observable
+
+    rng = np.random.default_rng(seed)
+    occ = rng.random((40, 50)) < 0.12
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[25:35, 30:45] = True
+    occ[27:33, 32:43] = False  # a sealed pocket
+    observed = rng.random(occ.shape) < (0.3 + 0.3 * seed)
+    params = {"radius_cells": 1.5, "range_cells": 12.0}
+    whole = observable_free(occ, **params)
+    expected = coverage_observable(whole, ~occ, observed)
+    assert run_coverage_observable(occ, observed, **params) == expected
+    targets = ~occ & ~observed
+    np.testing.assert_array_equal(observable_free(occ, **params, targets=targets), whole & targets)
 
 
 def test_agreement_of_a_metric_that_equals_the_realised_information() -> None:
@@ -193,15 +215,55 @@ def test_agreement_of_a_metric_that_equals_the_realised_information() -> None:
 
 
 def test_info_prints_observable_coverage_on_request() -> None:
-    """``explog info --observable`` computes coverage_observable; plain ``info`` stays cheap."""
+    """``explog info`` prints the coverage_observable a log records (schema 2.2 on); for an
+    older log ``--observable`` computes it and plain ``info`` stays cheap."""
     from typer.testing import CliRunner
 
     from explog.cli import app
 
-    log = str(Path(__file__).resolve().parents[1] / "datasets/reference_logs/env1_I_m_s0.mcap")
-    plain = CliRunner().invoke(app, ["info", log])
+    root = Path(__file__).resolve().parents[1]
+    log = str(root / "datasets/reference_logs/env1_I_m_s0.mcap")
+    recorded = CliRunner().invoke(app, ["info", log])
+    assert recorded.exit_code == 0, recorded.output
+    line = next(x for x in recorded.output.splitlines() if x.startswith("coverage (obs.)"))
+    assert float(line.split()[2]) >= 0.99 and "(end of run)" in line
+    old = str(root / "tests/data/schema_2_0.mcap")
+    plain = CliRunner().invoke(app, ["info", old])
     assert plain.exit_code == 0 and "coverage (obs.)   - (pass --observable)" in plain.output
-    full = CliRunner().invoke(app, ["info", log, "--observable"])
+    full = CliRunner().invoke(app, ["info", old, "--observable"])
     assert full.exit_code == 0, full.output
     line = next(x for x in full.output.splitlines() if x.startswith("coverage (obs.)"))
-    assert float(line.split()[2]) >= 0.99
+    assert 0 < float(line.split()[2]) <= 1 and "last step's map" in line
+
+
+def test_realised_steps_csv_only_where_the_caller_asks(tmp_path: Path) -> None:
+    """The section writes its per-step agreement rows (megabytes for a study) only with
+    ``steps_csv``; the agreement table itself always."""
+    from analysis import ground_truth as gt
+    from analysis.aggregate import select_runs
+    from analysis.loading import load_runs
+    from explorer.paths import PROJECT_ROOT
+
+    log = PROJECT_ROOT / "datasets" / "reference_logs" / "two_rooms_PI_m_s0_all.mcap"
+    counted = select_runs(load_runs([log], cache_dir=tmp_path / "cache")).counted
+    for asked in (False, True):
+        out = tmp_path / str(asked)
+        out.mkdir()
+        lines = gt.section(counted, out, cache_dir=tmp_path / "cache", steps_csv=asked)
+        assert "### Realised information per metric" in lines
+        assert (out / "realised_agreement.csv").exists()
+        assert (out / "realised_steps.csv").exists() is asked
+
+
+def test_an_interrupted_run_skips_observable_coverage(two_rooms_path: Path) -> None:
+    """A stop stays prompt: an interrupted run's summary has no coverage_observable."""
+    from explorer.records import RunSummary
+    from explorer.rollout import rollout
+
+    calls = iter(range(1_000_000))
+    records = list(
+        rollout(build_config(two_rooms_path, "I_n", 0), should_stop=lambda: next(calls) > 40)
+    )
+    summary = records[-1]
+    assert isinstance(summary, RunSummary) and summary.status == "interrupted"
+    assert summary.coverage_observable is None

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from analysis.progress import progress_bar
 from analysis.tables import write_atomic
+from explorer.progress import progress_bar
 
 DATA = Path(__file__).parent / "data"
 
@@ -54,3 +54,21 @@ def test_report_files_get_the_umask_mode(tmp_path: Path, umask: int) -> None:
     finally:
         os.umask(old)
     assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_dataset_build_progress_is_plain_lines_off_a_terminal() -> None:
+    """The bar of dataset builds, training and evaluation is the same helper: a postfix and a
+    start offset come out as plain lines, with no carriage return."""
+    out = io.StringIO()
+    bar = progress_bar(4, desc="plans", unit="plan", stream=out, every_s=0.0, initial=1)
+    bar.set_postfix(samples=10)
+    bar.update(1)
+    bar.close()
+    text = out.getvalue()
+    assert "\r" not in text and "\x1b" not in text
+    assert text.splitlines()[-1] == "plans: 2/4 plan (samples=10)"
+    silent = io.StringIO()
+    quiet = progress_bar(4, desc="plans", unit="plan", stream=silent, enabled=False)
+    quiet.update(1)
+    quiet.close()
+    assert silent.getvalue() == ""

@@ -67,7 +67,7 @@ def _cells(grid: Any) -> dict[str, np.ndarray]:
 def test_every_channel_decodes_with_the_foxglove_schemas(run_dir: Path) -> None:
     messages = _decoded(run_dir / "run.mcap")
     seen = {topic: name for topic, name, _, _ in messages}
-    assert seen == topics.SCHEMAS  # every channel carries messages of its documented schema
+    assert seen == topics.ALL_SCHEMAS  # every channel (snapshots: the default) decodes
     log = read_log(run_dir / "run.mcap")
     frames = {topics.FRAME_ID, topics.ROBOT_FRAME_ID, topics.SENSOR_FRAME_ID}
     for topic, name, log_time, msg in messages:
@@ -177,6 +177,7 @@ def test_foxglove_layout_ships_and_names_logged_topics() -> None:
         topics.PRED_VARIANCE,
         topics.FOV,
         topics.LASER_SCAN,
+        topics.PRED_AREAS,
     ):
         assert f'"{topic}"' in text
     assert "/explog/scan.coverage" in text  # the coverage plot
@@ -201,3 +202,42 @@ def test_decision_scans_are_laser_scans_from_the_camera(run_dir: Path) -> None:
         got = np.asarray(msg.ranges)
         hit = np.isfinite(exact)
         assert np.all(np.isinf(got[~hit])) and np.allclose(got[hit], exact[hit], rtol=1e-6)
+
+
+def test_predicted_areas_are_outlined_per_frontier(run_dir: Path) -> None:
+    """A PI run's /prediction/areas: at every step with a prediction one entity with a closed
+    line strip per frontier around its A x A predicted area (clipped to the map), in the
+    frontier's colour, replacing the previous step's."""
+    from recorder.display import PALETTE
+
+    log = read_log(run_dir / "run.mcap")
+    assert log.channels[topics.PRED_AREAS].schema_name == "foxglove.SceneUpdate"
+    decoded = _decoded(run_dir / "run.mcap")
+    areas = [(t, m) for topic, _, t, m in decoded if topic == topics.PRED_AREAS]
+    steps = [s for s in log.steps if s.prediction is not None]
+    assert len(areas) == len(steps) > 0
+    g = log.start.geometry
+    h, w = g.shape
+    for (t, msg), step in zip(areas, steps, strict=True):
+        assert _stamp_ns(msg.entities[0]) == t == topics.EPOCH_NS + round(step.sim_time_s * 1e9)
+        assert [d.type for d in msg.deletions] == [1]
+        (entity,) = msg.entities
+        assert entity.frame_id == topics.FRAME_ID
+        assert len(entity.lines) == len(step.prediction.offsets_ij) == step.frontiers.count
+        area = step.prediction.mean.shape[1]
+        for f, (line, (i0, j0)) in enumerate(
+            zip(entity.lines, step.prediction.offsets_ij, strict=True)
+        ):
+            assert line.type == 0 and len(line.points) == 5  # LINE_STRIP, closed
+            assert (line.points[0].x, line.points[0].y) == (line.points[4].x, line.points[4].y)
+            xs = [p.x for p in line.points]
+            ys = [p.y for p in line.points]
+            c0, c1 = max(int(j0), 0), min(int(j0) + area, w)
+            r0, r1 = max(int(i0), 0), min(int(i0) + area, h)
+            res = g.resolution_m
+            assert min(xs) == pytest.approx(g.origin_x_m + c0 * res, abs=1e-5)
+            assert max(xs) == pytest.approx(g.origin_x_m + c1 * res, abs=1e-5)
+            assert min(ys) == pytest.approx(g.origin_y_m + r0 * res, abs=1e-5)
+            assert max(ys) == pytest.approx(g.origin_y_m + r1 * res, abs=1e-5)
+            rgb = PALETTE[f % len(PALETTE)]
+            assert (line.color.r, line.color.g, line.color.b) == pytest.approx(rgb, abs=1e-6)

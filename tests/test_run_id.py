@@ -10,8 +10,9 @@ from typer.testing import CliRunner
 
 from explog.cli import app
 from explorer.errors import InputError
+from explorer.records import RECORD_SCHEMA_VERSION
 from recorder import RunWriter, read_log, topics
-from recorder.provenance import run_id
+from recorder.provenance import has_run_id, run_id
 from tests.recorder_fixtures import make_run
 from tests.reliability.damage import regions
 
@@ -52,7 +53,8 @@ def splice(into: Path, source: Path, name: str, *, cut: float | None) -> bytes:
 
 def test_every_step_and_status_carries_the_run_id(two_logs: tuple[Path, Path]) -> None:
     log = read_log(two_logs[0])
-    assert log.start.record_schema_version == "2.1"
+    assert log.start.record_schema_version == RECORD_SCHEMA_VERSION
+    assert has_run_id(log.start.record_schema_version)
     assert log.provenance["run_id"] == run_id(log.start).hex()
     assert run_id(log.start) != run_id(read_log(two_logs[1]).start)
 
@@ -91,3 +93,28 @@ def test_older_minor_without_run_id_still_reads() -> None:
     log = read_log(Path(__file__).parent / "data" / "schema_2_0.mcap")
     assert log.start.record_schema_version == "2.0" and len(log.steps) == 3
     assert log.complete and "run_id" not in log.provenance
+
+
+def test_schema_2_1_reads_without_the_2_2_additions() -> None:
+    """A 2.1 log (before coverage_observable, /prediction/areas and per-scan ranges) reads:
+    its status has no coverage_observable (None, not the proto default 0), and analysis
+    computes one from the log's plan."""
+    from analysis.observable import log_coverage_observable
+
+    log = read_log(Path(__file__).parent / "data" / "schema_2_1.mcap")
+    assert log.start.record_schema_version == "2.1" and log.complete
+    assert log.summary is not None and log.summary.coverage_observable is None
+    assert topics.PRED_AREAS not in log.channels
+    assert all(s.ranges_m is None for s in log.scans)
+    assert log_coverage_observable(log) == 1.0
+
+
+def test_a_2_1_log_reproduces_across_the_schema_bump() -> None:
+    """The 2.1 reference log re-simulated by this explog (which writes 2.2): the records are
+    compared field by field on what both formats hold, so the status's coverage_observable,
+    which a 2.1 log cannot hold, is not a difference."""
+    result = CliRunner().invoke(
+        app, ["reproduce", str(Path(__file__).parent / "data" / "schema_2_1.mcap")]
+    )
+    assert result.exit_code == 0, result.output
+    assert "reproduced" in result.output and "bit for bit" in result.output

@@ -58,7 +58,7 @@ def _wait_for(predicate, timeout_s: float) -> bool:  # type: ignore[no-untyped-d
 
 def _started(out: Path) -> bool:
     """A run is under way once its log holds a step (the first chunk is flushed)."""
-    from tests.campaign import _under_way
+    from tests.reliability.hardening import _under_way
 
     return _under_way(out)
 

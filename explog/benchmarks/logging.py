@@ -24,6 +24,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from time import perf_counter
+from typing import Any
 
 from explorer.records import Record, StepRecord
 from recorder.background import BackgroundRunWriter
@@ -134,6 +135,60 @@ def logging_budget(
             channels=tuple(channel_sizes(writer.mcap_path)),
             predictions=predictions > 0,
         )
+
+
+@dataclass(frozen=True)
+class SnapshotCost:
+    """What the state snapshots (``/explog/snapshot``) add per decision step."""
+
+    zstd_bytes_per_step: float  # the channel's share of the MCAP (explog.benchmarks channel sizes)
+    raw_bytes_per_step: float
+    capture_s: float  # per step: explorer.snapshot.capture (in the rollout)
+    encode_s: float  # per step: codec.encode_snapshot + serialisation (in the MCAP sink)
+    step_s: float  # per step: the run's own wall time, for the share
+
+
+def snapshot_cost(b: LoggingBudget, config: Any, plan: Any, *, repeats: int = 200) -> SnapshotCost:
+    """The snapshot channel's bytes in ``b``'s log and the wall time of one snapshot, timed
+    ``repeats`` times on the run's environment with as many motion commands as the log's
+    snapshots hold on average (capture and encoding are microseconds: one run's noise would
+    hide them)."""
+    from explorer.env import ExplorationEnv
+    from explorer.snapshot import capture
+    from recorder import codec, topics
+
+    steps = max(b.steps, 1)
+    row = next((c for c in b.channels if c.topic == topics.SNAPSHOT), None)
+    env = ExplorationEnv(config, plan)
+    rows = 64  # about a step's worth of World.advance calls
+    capture_s = encode_s = 0.0
+    for _ in range(repeats):
+        env.world.motion[:] = [(0.3, 0.1, 0.0, 0.1)] * rows
+        t0 = perf_counter()
+        snap = capture(env, 1, first={}, decisions_after_99=0)
+        t1 = perf_counter()
+        codec.encode_snapshot(snap).SerializeToString(deterministic=True)
+        encode_s += perf_counter() - t1
+        capture_s += t1 - t0
+    return SnapshotCost(
+        zstd_bytes_per_step=(row.zstd_bytes if row else 0) / steps,
+        raw_bytes_per_step=(row.raw_bytes if row else 0) / steps,
+        capture_s=capture_s / repeats,
+        encode_s=encode_s / repeats,
+        step_s=b.run_s / steps,
+    )
+
+
+def format_snapshot_cost(c: SnapshotCost) -> str:
+    total = c.capture_s + c.encode_s
+    return (
+        f"snapshots           {c.zstd_bytes_per_step / 1000:.2f} KB/step zstd "
+        f"({c.raw_bytes_per_step / 1000:.2f} raw) on /explog/snapshot; "
+        f"{1000 * total:.3f} ms/step wall (capture {1000 * c.capture_s:.3f}, encode "
+        f"{1000 * c.encode_s:.3f}) = {100 * total / c.step_s:.2f}% of a step"
+        if c.step_s > 0
+        else "snapshots           no step"
+    )
 
 
 RUN_ID_FIELD_BYTES = 2 + 8

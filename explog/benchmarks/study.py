@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from explorer import registry
-from explorer.config import RunConfig
+from explorer.config import RunConfig, with_values
 from explorer.records import RunSummary, StepRecord
 
 STUDY_ENVS = tuple(f"datasets/environments/env{k}.json" for k in (1, 2, 3, 4))
@@ -61,6 +61,12 @@ class StudyRun:
     cache_hits: int | None  # predictor cache hits / lookups, None without a cache
     cache_lookups: int | None
     status: str
+    model: str = "cpu"  # prediction.model of the run (a method without prediction: cpu)
+
+    @property
+    def label(self) -> str:
+        """The row label: the method, with the prediction model where it is not cpu."""
+        return self.method if self.model == "cpu" else f"{self.method} ({self.model})"
 
     @property
     def network_s(self) -> float:
@@ -167,6 +173,7 @@ def study_run(config: RunConfig, *, predictor: object | None, stop_after_steps: 
         cache_hits=hits,
         cache_lookups=lookups,
         status=str(summary.status) if summary is not None else "partial",
+        model=config.prediction.model if config.uses_network else "cpu",
     )
 
 
@@ -195,6 +202,11 @@ class NetworkBudget:
     median_frontiers: float
     encoder_per_frontier_s: float
     decoder_per_frontier_s: float  # all n_s passes
+    model: str = "cpu"
+
+    @property
+    def model_tag(self) -> str:
+        return "" if self.model == "cpu" else f" ({self.model})"
 
     @property
     def budget_step_s(self) -> float:
@@ -218,7 +230,7 @@ class NetworkBudget:
     def format(self) -> str:
         """Two lines: the budget, and the measured cost against it."""
         budget = (
-            f"  {self.env}  budget: 3 x {self.im_step_s * 1e3:.1f} ms (I_m step) - "
+            f"  {self.env}{self.model_tag}  budget: 3 x {self.im_step_s * 1e3:.1f} ms (I_m step) - "
             f"{self.pim_outside_s * 1e3:.1f} ms (PI_m step outside the network) = "
             f"{self.budget_step_s * 1e3:.1f} ms per step"
         )
@@ -255,6 +267,7 @@ def network_budget(pim: StudyRun, im: StudyRun) -> NetworkBudget | None:
         median_frontiers=float(statistics.median(pim.frontiers)),
         encoder_per_frontier_s=pim.encoder_s / pim.predicted_frontiers,
         decoder_per_frontier_s=pim.decoder_s / pim.predicted_frontiers,
+        model=pim.model,
     )
 
 
@@ -274,8 +287,9 @@ class StudyResult:
         ``cpu``: from CPU times instead of wall times (what an otherwise idle machine gives).
         """
         total = 0.0
-        envs = {r.env for r in self.runs}
-        for r in self.runs:
+        runs = [r for r in self.runs if r.model == "cpu"]  # the headline's model
+        envs = {r.env for r in runs}
+        for r in runs:
             cal = self.calibration.get(r.env)
             if cal is None or not cal.step_s:
                 return None
@@ -285,15 +299,29 @@ class StudyResult:
             else:
                 mean_all = sum(cal.step_s) / len(cal.step_s)
                 total += r.outside_steps_s + r.steps * mean_all
-        if len(envs) != 4 or len(self.runs) != 4 * len(registry.SHIPPED_METRICS):
+        if len(envs) != 4 or len(runs) != 4 * len(registry.SHIPPED_METRICS):
             return None
         return total * HEADLINE_SEEDS / HEADLINE_WORKERS
+
+    def ratios(self, env: str) -> dict[str, tuple[float, float]]:
+        """Per prediction model: PI_m / I_m median decision step of ``env`` (wall, cpu)."""
+        im = next((r for r in self.runs if r.env == env and r.label == "I_m"), None)
+        out: dict[str, tuple[float, float]] = {}
+        if im is None or im.median_step_s <= 0 or im.median_step_cpu_s <= 0:
+            return out
+        for r in self.runs:
+            if r.env == env and r.method == "PI_m":
+                out[r.model] = (
+                    r.median_step_s / im.median_step_s,
+                    r.median_step_cpu_s / im.median_step_cpu_s,
+                )
+        return out
 
     def format(self) -> str:
         lines = [
             "wall = elapsed time; cpu = this process's CPU time (on a machine loaded by other",
             "work, cpu is what an idle machine would give; on an idle one both agree)",
-            "env   method   steps  status    wall s   cpu s  median step s   (cpu)  decide s"
+            "env   method      steps  status    wall s   cpu s  median step s   (cpu)  decide s"
             "  sim s/wall s  network  cache",
         ]
         for r in self.runs:
@@ -304,23 +332,48 @@ class StudyResult:
             for cal in self.calibration.values():
                 lines.append(_row(cal))
         lines.append("PI_m / I_m median decision step (wall; cpu):")
-        by = {(r.env, r.method): r for r in self.runs}
-        for env in sorted({r.env for r in self.runs}):
-            pim, im = by.get((env, "PI_m")), by.get((env, "I_m"))
-            if pim is None or im is None or im.median_step_s <= 0 or im.median_step_cpu_s <= 0:
-                continue
-            ratio = pim.median_step_s / im.median_step_s
-            ratio_cpu = pim.median_step_cpu_s / im.median_step_cpu_s
-            ok = "met" if max(ratio, ratio_cpu) <= 3.0 else "NOT met"
+        by = {(r.env, r.label): r for r in self.runs}
+        envs = sorted({r.env for r in self.runs})
+        models = list(dict.fromkeys(r.model for r in self.runs if r.method == "PI_m"))
+        pims = [f"PI_m ({m})" if m != "cpu" else "PI_m" for m in models]
+        for env in envs:
+            im = by.get((env, "I_m"))
+            for label in pims:
+                pim = by.get((env, label))
+                if pim is None or im is None or im.median_step_s <= 0:
+                    continue
+                if im.median_step_cpu_s <= 0:
+                    continue
+                ratio = pim.median_step_s / im.median_step_s
+                ratio_cpu = pim.median_step_cpu_s / im.median_step_cpu_s
+                ok = "met" if max(ratio, ratio_cpu) <= 3.0 else "NOT met"
+                name = f"  {env}" + (f"  {pim.model:5}" if len(models) > 1 else "")
+                lines.append(
+                    f"{name}  {pim.median_step_s:.4f} / {im.median_step_s:.4f} s = {ratio:.2f}x;"
+                    f" {pim.median_step_cpu_s:.4f} / {im.median_step_cpu_s:.4f} s = "
+                    f"{ratio_cpu:.2f}x  (target <= 3x: {ok})"
+                )
+        if len(models) > 1:
             lines.append(
-                f"  {env}  {pim.median_step_s:.4f} / {im.median_step_s:.4f} s = {ratio:.2f}x;"
-                f" {pim.median_step_cpu_s:.4f} / {im.median_step_cpu_s:.4f} s = {ratio_cpu:.2f}x"
-                f"  (target <= 3x: {ok})"
+                "3x target per plan, side by side (PI_m / I_m median decision step, wall; cpu):"
             )
+            lines.append("  plan   " + "".join(f"{m:24}" for m in models))
+            for env in envs:
+                got = self.ratios(env)
+                cells = []
+                for m in models:
+                    if m not in got:
+                        cells.append(f"{'-':24}")
+                        continue
+                    w, c = got[m]
+                    mark = "met" if max(w, c) <= 3.0 else "NOT met"
+                    cells.append(f"{f'{w:.2f}x; {c:.2f}x {mark}':24}")
+                lines.append(f"  {env:6} " + "".join(cells))
         budgets = [
             b
-            for env in sorted({r.env for r in self.runs})
-            if (pim := by.get((env, "PI_m"))) is not None
+            for env in envs
+            for label in pims
+            if (pim := by.get((env, label))) is not None
             and (im := by.get((env, "I_m"))) is not None
             and (b := network_budget(pim, im)) is not None
         ]
@@ -349,11 +402,11 @@ def _row(r: StudyRun) -> str:
     cache = "-"
     if r.cache_lookups and r.cache_hits is not None:
         cache = f"{r.cache_hits / r.cache_lookups:.1%} of {r.cache_lookups}"
-    name = r.method + ("*" if r.score_all else "")
+    name = r.label + ("*" if r.score_all else "")
     share = r.network_s / r.wall_s if r.wall_s > 0 else 0.0
     speed = r.sim_s / r.wall_s if r.wall_s > 0 else 0.0
     return (
-        f"{r.env:5} {name:8} {r.steps:5}  {r.status:8} {r.wall_s:7.2f} {r.cpu_s:7.2f}"
+        f"{r.env:5} {name:11} {r.steps:5}  {r.status:8} {r.wall_s:7.2f} {r.cpu_s:7.2f}"
         f"  {r.median_step_s:13.4f} {r.median_step_cpu_s:7.4f}  {r.median_decide_s:8.4f}"
         f"  {speed:12.1f}  {share:7.1%}  {cache}"
     )
@@ -366,11 +419,14 @@ def run_study(
     calibrate: bool = True,
     progress: bool = True,
     time_cap_s: float | None = None,
+    models: Sequence[str] = ("cpu",),
 ) -> StudyResult:
     """Run the study (see the module doc); ``envs``/``methods`` select a subset.
 
     ``time_cap_s`` caps every run's simulated time (tests; the benchmark runs uncapped).
-    ``methods`` defaults to the seven shipped metrics.
+    ``methods`` defaults to the seven shipped metrics. ``models``: prediction models
+    (``prediction.model``); each method that uses the network runs once per model, right
+    after the cpu runs of its plan (the first model is the one the other figures use).
     """
     methods = registry.SHIPPED_METRICS if methods is None else tuple(methods)
     import torch
@@ -389,9 +445,16 @@ def run_study(
     study_run(replace(first, score_all=True), predictor=predictor, stop_after_steps=1)
     for method in ("I_m", "PI_m"):  # the single-FSMI kernel is a kernel of its own
         study_run(replace(first, method=method), predictor=predictor, stop_after_steps=1)
+    others = {}
+    for model in [m for m in models if m != "cpu"]:
+        other = with_values(first, {"prediction.model": model})
+        others[model] = load_predictor(other)
+        study_run(other, predictor=others[model], stop_after_steps=1)
 
-    def make(path: str, method: str, score_all: bool = False) -> RunConfig:
+    def make(path: str, method: str, score_all: bool = False, model: str = "cpu") -> RunConfig:
         config = RunConfig(env_path=path, method=method, seed=0, score_all=score_all)
+        if model != "cpu":
+            config = with_values(config, {"prediction.model": model})
         if time_cap_s is None:
             return config
         return replace(config, planner=replace(config.planner, time_cap_s=time_cap_s))
@@ -406,6 +469,14 @@ def run_study(
             runs.append(run)
             if progress:
                 print(_row(run), flush=True)
+        for model, other_predictor in others.items():
+            for method in methods:
+                if not registry.get(method).needs_prediction:
+                    continue
+                run = study_run(make(path, method, model=model), predictor=other_predictor)
+                runs.append(run)
+                if progress:
+                    print(_row(run), flush=True)
         if calibrate:
             cal = study_run(make(path, "PI_m", score_all=True), predictor=predictor)
             calibration[cal.env] = cal

@@ -84,6 +84,13 @@ def analyze_command(
             "calibration, observable coverage; reads every such log once more)."
         ),
     ] = True,
+    realised_steps: Annotated[
+        bool,
+        typer.Option(
+            help="With the ground-truth section: also write realised_steps.csv, the agreement "
+            "of every step and metric (megabytes for a study)."
+        ),
+    ] = False,
 ) -> None:
     """Table II, details, paired statistics, metric comparison and figures, with a report.md
     that embeds the figures and states what was excluded and why."""
@@ -101,6 +108,7 @@ def analyze_command(
         use_cache=cache,
         progress=progress,
         ground_truth=ground_truth,
+        realised_steps=realised_steps,
     )
     sel = report.selection
     for row in sel.excluded.iter_rows(named=True):
@@ -116,21 +124,56 @@ def analyze_command(
 def study_command(
     study: Annotated[
         Path,
-        typer.Argument(help="Study root: headline/, lambda/, offset/, replan/, size/ sweeps."),
+        typer.Argument(
+            help="Study root: headline/, lambda/, offset/, replan/, size/ sweeps (--plan "
+            "sensitivity), or the cells of docs/results/why/run_why.sh (--plan why)."
+        ),
     ],
     out: Annotated[Path, typer.Option(help="Folder for the results (markdown and CSV).")],
+    plan: Annotated[
+        str,
+        typer.Option(
+            help="Which pre-registered plan: sensitivity (docs/results/sensitivity_plan.md) "
+            "or why (docs/results/why/plan.md, issue 28)."
+        ),
+    ] = "sensitivity",
     axes: Annotated[
         str,
-        typer.Option(help="Comma-separated axes: lambda, criterion, offset, replan, size."),
+        typer.Option(
+            help="Comma-separated axes: lambda, criterion, offset, replan, size "
+            "(--plan sensitivity only)."
+        ),
     ] = "lambda,criterion,offset,replan,size",
+    envs: Annotated[
+        str,
+        typer.Option(help="Comma-separated environments (plan stems; --plan why only)."),
+    ] = "env1,env2,env3,env4",
     cache_dir: Annotated[
         Path | None,
         typer.Option(help="Parquet cache folder (default $EXPLOG_CACHE_DIR or ~/.cache/explog)."),
     ] = None,
 ) -> None:
-    """The sensitivity study's results (docs/method.md section 11): per axis value and
-    environment the methods' means, the fastest, and PI_m's paired tests against each method;
-    with the headline runs, Table II beside the paper's."""
+    """A pre-registered study's results. ``--plan sensitivity`` (docs/method.md section 11):
+    per axis value and environment the methods' means, the fastest, and PI_m's paired tests
+    against each method; with the headline runs, Table II beside the paper's. ``--plan why``
+    (docs/results/why/plan.md): per cell and environment the means, the fastest, PI_m against
+    I_n and I_m, the difference-in-differences verdicts and the provenance of every log."""
+    from explog.checks import output_folder
+
+    if plan not in ("sensitivity", "why"):
+        raise InputError(f"--plan: unknown plan {plan!r}; choose sensitivity or why")
+    if plan == "why":
+        names = [e.strip() for e in envs.split(",") if e.strip()]
+        if not names:
+            raise InputError("--envs: name at least one environment")
+        if not study.is_dir():
+            raise InputError(f"no study folder {study}")
+        output_folder(out)
+        from analysis.why_report import why_report
+
+        files = why_report(study, out, envs=names, cache_dir=cache_dir)
+        print(f"wrote {len(files)} files to {out}; see {out / 'results.md'}")
+        return
     from analysis.study import AXES, study_report
 
     names = [a.strip() for a in axes.split(",") if a.strip()]
@@ -139,8 +182,6 @@ def study_command(
         raise InputError(f"--axes: unknown axis {', '.join(unknown)}")
     if not study.is_dir():
         raise InputError(f"no study folder {study}")
-    from explog.checks import output_folder
-
     output_folder(out)
     files = study_report(study, out, axes=names, cache_dir=cache_dir)
     print(f"wrote {len(files)} files to {out}; see {out / 'sensitivity_results.md'}")

@@ -36,6 +36,8 @@ class BenchOptions:
 
     envs: tuple[str, ...] | None = None  # plan paths; None = the four evaluation plans
     methods: tuple[str, ...] | None = None  # None = all seven
+    short: bool = False  # the short version of the sections that have one (the sweep)
+    models: tuple[str, ...] | None = None  # prediction models; None = every named one
 
 
 def _metrics_section() -> None:
@@ -47,7 +49,12 @@ def _metrics_section() -> None:
 def _logging_section() -> None:
     import dataclasses
 
-    from explog.benchmarks.logging import format_logging_budget, logging_budget
+    from explog.benchmarks.logging import (
+        format_logging_budget,
+        format_snapshot_cost,
+        logging_budget,
+        snapshot_cost,
+    )
     from explorer.config import RunConfig
     from explorer.rollout import rollout
     from explorer.world.floorplan import load_plan
@@ -58,33 +65,49 @@ def _logging_section() -> None:
     for _ in rollout(warm, plan=plan):  # load the compiled kernels before timing
         pass
     repeats = 3
-    print(f"env1, I_m seed 0, MCAP + .rrd; the median-overhead run of {repeats} per writer")
+    print(
+        f"env1, I_m seed 0, MCAP + .rrd, with state snapshots (explog run's default); the "
+        f"median-overhead run of {repeats} per writer"
+    )
     for background in (False, True):
         runs = [
-            logging_budget(lambda: rollout(config, plan=plan), background=background)
+            logging_budget(
+                lambda: rollout(config, plan=plan, snapshots=True), background=background
+            )
             for _ in range(repeats)
         ]
         runs.sort(key=lambda b: b.overhead)
         print(format_logging_budget(runs[len(runs) // 2]))
+        print(format_snapshot_cost(snapshot_cost(runs[len(runs) // 2], config, plan)))
         print(f"overheads of the {repeats} runs: " + ", ".join(f"{b.overhead:.1%}" for b in runs))
     # With predictions: the prediction patches dominate the log (one run, inline writer).
     from explog.service import load_predictor
 
     pi_m = dataclasses.replace(config, method="PI_m")
     predictor = load_predictor(pi_m)
-    with_prediction = logging_budget(lambda: rollout(pi_m, plan=plan, predictor=predictor))
-    print("\nenv1, PI_m seed 0 (with predictions), MCAP + .rrd, one run, inline writer")
-    print(format_logging_budget(with_prediction))
+    with_prediction = logging_budget(
+        lambda: rollout(pi_m, plan=plan, predictor=predictor, snapshots=True)
+    )
     print(
-        "branching (explog branch) adds 0 bytes per step: it re-simulates the logged prefix "
-        "instead of storing a state snapshot (explog bench --only branch prints its cost)"
+        "\nenv1, PI_m seed 0 (with predictions), MCAP + .rrd, with state snapshots, one run, "
+        "inline writer"
+    )
+    print(format_logging_budget(with_prediction))
+    print(format_snapshot_cost(snapshot_cost(with_prediction, pi_m, plan)))
+    print(
+        "snapshots let explog branch restore a decision instead of re-simulating the logged "
+        "prefix (explog bench --only branch prints both costs); explog run --no-snapshots "
+        "leaves them out"
     )
 
 
 def _prediction_section() -> None:
-    from explorer.training.latency import inference_benchmark
+    from explorer.training.latency import inference_benchmark, model_costs
 
     print("\n".join(inference_benchmark().lines()))
+    print("network time per frontier of each prediction model (8 frontiers, best of 5; wall; cpu):")
+    for cost in model_costs():
+        print(cost.line())
 
 
 def _step_section() -> None:
@@ -102,15 +125,17 @@ def _branch_section() -> None:
     print(format_branch_cost(branch_cost()))
 
 
-def _sweep_section() -> None:
-    from explog.benchmarks.sweep import format_sweep_scaling, sweep_scaling
+def _sweep_section(options: BenchOptions) -> None:
+    from explog.benchmarks.sweep import FULL, SHORT, short_requested, sweep_scaling
 
-    print(format_sweep_scaling(sweep_scaling()))
+    plan = SHORT if options.short or short_requested() else FULL
+    print(sweep_scaling(plan).format())
 
 
 RELIABILITY = (
     "the reliability campaign is test tooling (tests/reliability/, not installed): run "
-    "`.venv/bin/python -m tests.reliability` from the repository root"
+    "`.venv/bin/python -m tests.reliability` from the repository root (--ray: a Ray sweep "
+    "too; --quick: its in-process part)"
 )
 """What ``--only reliability`` says: the campaign moved out of the product."""
 
@@ -124,14 +149,17 @@ def _plan_size_section() -> None:
 def _study_section(options: BenchOptions) -> None:
     from explog.benchmarks.study import STUDY_ENVS, run_study
     from explorer import registry
+    from explorer.config import PREDICTION_MODELS
 
     envs = options.envs or STUDY_ENVS
     methods = options.methods or registry.SHIPPED_METRICS
+    models = options.models or tuple(PREDICTION_MODELS)
     print(
         f"seed 0, no --score-all, MCAP inline, no .rrd, one thread; plans {', '.join(envs)}; "
-        f"methods {', '.join(methods)}"
+        f"methods {', '.join(methods)}; prediction models {', '.join(models)} (each method "
+        "that uses the network runs once per model)"
     )
-    print(run_study(envs, methods).format())
+    print(run_study(envs, methods, models=models).format())
 
 
 SECTIONS: list[BenchSection] = [
@@ -148,7 +176,8 @@ SECTIONS: list[BenchSection] = [
     ),
     BenchSection(
         "prediction",
-        "MC-dropout inference, n_s = 10: fast path vs n_s full forward passes, 8 frontiers",
+        "MC-dropout inference, n_s = 10: fast path vs n_s full forward passes, 8 frontiers; "
+        "the network time per frontier of cpu and fast",
         _prediction_section,
     ),
     BenchSection(
@@ -158,8 +187,10 @@ SECTIONS: list[BenchSection] = [
     ),
     BenchSection(
         "sweep",
-        "a small sweep's throughput with 1 and 2 workers, process pool and local Ray",
+        "runs/s of real runs (env2 PI_m and I_m) with 1 and 2 workers, process pool and local "
+        "Ray, start-up timed apart; the 2 / 1 worker ratio against its 1.7x target",
         _sweep_section,
+        takes_options=True,
     ),
     BenchSection(
         "branch",
@@ -195,6 +226,14 @@ def run_bench(only: str | None = None, options: BenchOptions | None = None) -> l
             raise InputError(
                 f"unknown method {method!r} in --methods; choose from {', '.join(registry.names())}"
             )
+    from explorer.config import PREDICTION_MODELS
+
+    for model in options.models or ():
+        if model not in PREDICTION_MODELS:
+            raise InputError(
+                f"unknown prediction model {model!r} in --models; choose from "
+                f"{', '.join(PREDICTION_MODELS)}"
+            )
     for env in options.envs or ():
         if not Path(env).is_file():
             raise InputError(f"floor plan not found in --envs: {env}")
@@ -222,10 +261,24 @@ def bench(
     methods: str | None = typer.Option(
         None, "--methods", help="Comma-separated methods for the study (default: all seven)."
     ),
+    short: bool = typer.Option(
+        False,
+        "--short",
+        help="Short versions where a section has one (sweep: a tiny plan, a format check, "
+        "not a figure); also EXPLOG_BENCH_SHORT=1.",
+    ),
+    models: str | None = typer.Option(
+        None,
+        "--models",
+        help="Comma-separated prediction models for the study (default: cpu,fast).",
+    ),
 ) -> None:
     """Print benchmark figures (single-threaded), one block per section."""
 
     def split(text: str | None) -> tuple[str, ...] | None:
         return tuple(t.strip() for t in text.split(",") if t.strip()) if text else None
 
-    run_bench(only, BenchOptions(envs=split(envs), methods=split(methods)))
+    run_bench(
+        only,
+        BenchOptions(envs=split(envs), methods=split(methods), short=short, models=split(models)),
+    )

@@ -29,7 +29,7 @@ def _repredicted(log: Any, gt: Any, n_samples: list[int], predictors: dict[str, 
     config = RunConfig.from_dict(dict(log.start.config))
     if not config.uses_network:
         return {}
-    key = config.prediction.weights_path
+    key = f"{config.prediction.model}:{config.prediction.weights_path}"
     if key not in predictors:
         predictors[key] = load_predictor(config)
     predictor = predictors[key]
@@ -54,21 +54,13 @@ def _repredicted(log: Any, gt: Any, n_samples: list[int], predictors: dict[str, 
 def calibration_report(
     sources: list[Path], out: Path, *, n_samples: list[int] | None = None
 ) -> list[dict[str, Any]]:
-    """Write OUT/calibration.md, calibration.csv and calibration.{png,svg,pdf}; returns the
+    """Write OUT/calibration.md, calibration.csv, calibration_bins.csv and
+    calibration.{png,svg,pdf} (analysis.calibration.write_report); returns the
     summary rows. Logs of the perfect predictor (variance 0) and logs without a prediction are
     skipped with a warning line."""
     from analysis import find_logs
-    from analysis.calibration import (
-        Samples,
-        calibrate,
-        log_samples,
-        plot_calibration,
-        summary_csv,
-        summary_row,
-    )
-    from analysis.figures import save_figure
+    from analysis.calibration import Samples, calibrate, log_samples, write_report
     from analysis.realised import truth_of
-    from analysis.tables import write_atomic
     from recorder import read_log
 
     logs = [p for s in sources for p in find_logs(s)]
@@ -104,28 +96,11 @@ def calibration_report(
     results = {"logged": calibrate(Samples.concat(logged))}
     for n, parts in again.items():
         results[f"n_s={n}"] = calibrate(Samples.concat(parts))
-    rows = [summary_row(name, c) for name, c in results.items()]
-    out.mkdir(parents=True, exist_ok=True)
-    write_atomic(out / "calibration.csv", summary_csv(rows))
-    fig = plot_calibration(results)
-    for suffix in (".png", ".svg", ".pdf"):
-        save_figure(fig, out / f"calibration{suffix}", overwrite=True)
-    lines = [
-        "# Calibration of the MC-dropout prediction",
-        "",
+    intro = [
         f"{used} logs; cells: the unknown cells of every predicted area at every decision "
-        "step (analysis.calibration).",
-        "",
-        "| set | cells | accuracy | ECE | Brier | NLL | AUROC(variance, wrong) |",
-        "|---|---|---|---|---|---|---|",
+        "step (analysis.calibration)."
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['set']} | {r['cells']} | {r['accuracy']:.4f} | {r['ece']:.4f} | "
-            f"{r['brier']:.4f} | {r['nll']:.4f} | {r['auroc_variance']:.4f} |"
-        )
-    lines += ["", "![calibration](calibration.png)", ""]
-    write_atomic(out / "calibration.md", "\n".join(lines))
+    rows = write_report(results, out, title="Calibration of the MC-dropout prediction", intro=intro)
     return rows
 
 
@@ -145,10 +120,9 @@ def calibration_command(
         raise InputError(f"--n-samples takes comma-separated integers, got {n_samples!r}") from None
     if any(n < 1 for n in ns):
         raise InputError(f"--n-samples must be positive, got {n_samples!r}")
+    from analysis.calibration import format_row
+
     rows = calibration_report(sources, out, n_samples=ns or None)
     for r in rows:
-        print(
-            f"{r['set']:<8} cells {r['cells']:>9}  acc {r['accuracy']:.4f}  ECE {r['ece']:.4f}  "
-            f"Brier {r['brier']:.4f}  NLL {r['nll']:.4f}  AUROC(var) {r['auroc_variance']:.4f}"
-        )
+        print(format_row(r))
     print(f"report: {out / 'calibration.md'}")

@@ -37,7 +37,8 @@ def counterfactual_command(
     address: Annotated[str | None, typer.Option(help="Ray cluster address.")] = None,
 ) -> None:
     """Branch each parent at each chosen decision with each metric (explog branch), resumably
-    through the sweep executors, and write REPORT/counterfactual.md, .csv and regret.png:
+    through the sweep executors, and write REPORT/counterfactual.md, .csv, .tex and
+    regret.png, .svg, .pdf:
     each decision's cost in seconds (branch minus parent) beside its noise floor."""
     from explog.counterfactual import counterfactual
 
@@ -57,7 +58,8 @@ def counterfactual_command(
         on_note=note,
     )
     print(
-        f"wrote {out}/counterfactual.md, .csv, regret.png: {len(rows)} rows, {skipped} swap "
+        f"wrote {out}/counterfactual.md, .csv, .tex and regret.png, .svg, .pdf: {len(rows)} "
+        f"rows, {skipped} swap "
         "branch(es) skipped (the metric's choice was the run's own)"
     )
     failed = sum(1 for r in rows if r.status.startswith("error"))

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -13,8 +14,9 @@ from explog.viewer import DEFAULT_BIND, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT, Web
 
 def describe_log(path: Path, *, observable: bool = False) -> str:
     """The text ``explog info`` prints: steps, channels, duration, method, how the run ended;
-    with ``observable`` also the coverage of the observable free cells (analysis.observable:
-    ray casting over the plan, so it loads the compiled kernels and takes seconds)."""
+    the coverage of the observable free cells as the run recorded it (schema 2.2 on), or for
+    an older log with ``observable`` computed (analysis.observable: ray casting over the plan,
+    so it loads the compiled kernels and takes seconds)."""
     from explog.branch import branch_lines
     from explog.summary import termination_lines
     from recorder import read_log
@@ -38,6 +40,7 @@ def describe_log(path: Path, *, observable: bool = False) -> str:
         f"seed              {cfg.get('seed', '?')}",
         f"env               {cfg.get('env_path', '?')}",
         *([note] if note else []),
+        *_prediction_lines(cfg, log.start.method),
         f"decision steps    {len(log.steps)}",
         f"scans             {len(log.scans)}",
         f"duration          {log.end_time_s - log.start_time_s:.1f} s simulated "
@@ -48,7 +51,7 @@ def describe_log(path: Path, *, observable: bool = False) -> str:
         lines += [
             f"exploration time  {s.exploration_time_s:.1f} s",
             f"coverage          {s.coverage:.4f}",
-            f"coverage (obs.)   {_observable(log) if observable else '- (pass --observable)'}",
+            f"coverage (obs.)   {_observable(log, compute=observable)}",
             f"path length       {s.path_length_m:.2f} m",
             *termination_lines(s),
             f"wall time         {s.wall_time_s:.2f} s",
@@ -67,8 +70,33 @@ def describe_log(path: Path, *, observable: bool = False) -> str:
     return "\n".join(lines)
 
 
-def _observable(log) -> str:  # type: ignore[no-untyped-def]
-    """coverage_observable of the log (analysis.observable), or why there is none."""
+def _prediction_lines(cfg: Mapping[str, Any], method: str) -> list[str]:
+    """The predictor a run used (none for a run without prediction)."""
+    from explorer import registry
+
+    if not (cfg.get("score_all") or method in registry.prediction_metrics()):
+        return []
+    pred = dict(cfg.get("prediction") or {})
+    source = pred.get("source", "network")
+    if source != "network":
+        return [f"prediction        {source} (no network)"]
+    model = pred.get("model", "cpu")
+    k = int(pred.get("mc_dropout_blocks", 5))
+    blocks = "every decoder block" if k >= 5 else f"the last {k} decoder block(s)"
+    return [
+        f"prediction        model {model}: {pred.get('weights_path', '?')}, "
+        f"n_s {pred.get('n_samples', '?')}, MC dropout in {blocks}"
+    ]
+
+
+def _observable(log, *, compute: bool) -> str:  # type: ignore[no-untyped-def]
+    """coverage_observable of the log: its summary's (schema 2.2 on), else computed with
+    ``compute`` (analysis.observable), else why there is none."""
+    recorded = log.summary.coverage_observable
+    if recorded is not None:
+        return f"{recorded:.4f} of the free cells some reachable pose can see (end of run)"
+    if not compute:
+        return "- (pass --observable)"
     from analysis.observable import log_coverage_observable
 
     value = log_coverage_observable(log)
@@ -96,8 +124,8 @@ def info_command(
     observable: Annotated[
         bool,
         typer.Option(
-            help="Also compute the coverage of the free cells some reachable pose can see "
-            "(seconds: it casts rays over the plan)."
+            help="For a log before schema 2.2 (which records it), compute the coverage of the "
+            "free cells some reachable pose can see (seconds: it casts rays over the plan)."
         ),
     ] = False,
 ) -> None:

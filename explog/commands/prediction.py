@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 
 from explog.app import app, handles_input_errors
+from explorer.errors import InputError
 from explorer.paths import SHIPPED_WEIGHTS, resolve_data_path
 
 DEFAULT_WEIGHTS = Path(SHIPPED_WEIGHTS)  # resolved in the project, from any folder
@@ -138,7 +139,18 @@ def train_command(
 @handles_input_errors
 def evaluate_model_command(
     weights: Annotated[Path, typer.Option(help="safetensors weights file.")] = DEFAULT_WEIGHTS,
-    data: Annotated[Path, typer.Option(help="Dataset directory.")] = Path("cache/dataset"),
+    model: Annotated[
+        str | None,
+        typer.Option(
+            help="Named prediction models to score side by side, comma-separated (cpu, fast): "
+            "each with its own weights, n_s and MC-dropout blocks (instead of --weights and "
+            "--n-samples)."
+        ),
+    ] = None,
+    data: Annotated[
+        list[Path] | None,
+        typer.Option(help="Dataset directory; repeat for a table per dataset."),
+    ] = None,
     split: Annotated[str, typer.Option(help="train, val or test.")] = "test",
     n_samples: Annotated[int, typer.Option(help="MC-dropout passes n_s.")] = 10,
     seed: Annotated[int, typer.Option(help="Seed of the dropout masks.")] = 0,
@@ -149,11 +161,164 @@ def evaluate_model_command(
         Path | None,
         typer.Option(help="Also write the model card (e.g. datasets/models/MODEL_CARD.md)."),
     ] = None,
+    calibration: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also write the calibration report of the split into this folder: reliability, "
+            "ECE, Brier, NLL, variance AUROC at n_s 1, 2, 5, 10, 20 (analysis.calibration)."
+        ),
+    ] = None,
+    calibration_limit: Annotated[
+        int | None, typer.Option(help="With --calibration: only the split's first N samples.")
+    ] = None,
 ) -> None:
-    """Print Table I (paper's row first) for a weights file on a dataset split."""
+    """Print Table I (paper's row first) for a weights file, or for several named models side
+    by side (--model cpu,fast), on each dataset split given."""
+    import torch
+
+    if calibration is not None and calibration.exists() and not calibration.is_dir():
+        raise InputError(f"--calibration {calibration} is a file, not a folder")
+    if calibration_limit is not None and calibration_limit < 1:
+        raise InputError(f"--calibration-limit must be >= 1, got {calibration_limit}")
+    _one_thread()
+    torch.set_num_threads(threads)
+    datas = data or [Path("cache/dataset")]
+    if calibration is not None and (model is not None or len(datas) > 1):
+        raise InputError(
+            "--calibration takes one weights file (--weights, not --model) and one --data"
+        )
+    if model is None:
+        _evaluate_weights(
+            weights,
+            datas[0],
+            split,
+            n_samples,
+            seed,
+            device,
+            threads,
+            json_out,
+            card,
+            calibration=calibration,
+            calibration_limit=calibration_limit,
+        )
+        for extra in datas[1:]:
+            _evaluate_weights(weights, extra, split, n_samples, seed, device, threads, None, None)
+        return
+    if card is not None:
+        raise InputError("--card writes one weights file's card: use it with --weights")
+    names = [m.strip() for m in model.split(",") if m.strip()]
+    report = evaluate_models(names, datas, split=split, seed=seed, device=device, threads=threads)
+    print(report.text)
+    if json_out is not None:
+        json_out.write_text(json.dumps(report.data, indent=1) + "\n")
+
+
+class ModelsReport:
+    """Table I of several named models on several datasets (text and JSON)."""
+
+    def __init__(self, text: str, data: dict) -> None:  # type: ignore[type-arg]
+        self.text = text
+        self.data = data
+
+
+def evaluate_models(
+    names: list[str],
+    datas: list[Path],
+    *,
+    split: str = "test",
+    seed: int = 0,
+    device: str = "cpu",
+    threads: int = 1,
+    progress: bool = True,
+    with_latency: bool = True,
+) -> ModelsReport:
+    """Score named prediction models (explorer.config.PREDICTION_MODELS) on each dataset's
+    split with the same dropout seed; one Table I per dataset, a row per model."""
     import dataclasses
 
-    import torch
+    from explorer.config import DECODER_BLOCKS, PREDICTION_MODELS
+    from explorer.prediction.infer import Predictor
+    from explorer.training.evaluate import evaluate_model, format_tables
+    from explorer.training.latency import inference_benchmark
+
+    unknown = [n for n in names if n not in PREDICTION_MODELS]
+    if unknown or not names:
+        raise InputError(
+            f"--model takes names among {', '.join(PREDICTION_MODELS)}, got {','.join(names)!r}"
+        )
+    lines: list[str] = []
+    data: dict = {}  # type: ignore[type-arg]
+    latency: dict[str, tuple[float, float]] = {}
+    for name in names:
+        spec = PREDICTION_MODELS[name]
+        path = resolve_data_path(spec.weights_path)
+        if with_latency:
+            predictor = Predictor.load(path, device=device, mc_blocks=spec.mc_dropout_blocks)
+            bench = inference_benchmark(
+                predictor=predictor, n_samples=spec.n_samples, with_naive=False, threads=threads
+            )
+            latency[name] = (bench.fast_one_ms, bench.fast_batch_ms)
+        blocks = (
+            "all 5"
+            if spec.mc_dropout_blocks == DECODER_BLOCKS
+            else f"the last {spec.mc_dropout_blocks}"
+        )
+        lines.append(
+            f"{name}: {spec.weights_path}, n_s = {spec.n_samples}, MC dropout in {blocks} "
+            "decoder block(s)"
+        )
+    for d in datas:
+        named = []
+        for name in names:
+            spec = PREDICTION_MODELS[name]
+            table = evaluate_model(
+                resolve_data_path(spec.weights_path),
+                d,
+                split=split,
+                n_samples=spec.n_samples,
+                seed=seed,
+                device=device,
+                progress=progress,
+                with_latency=False,
+                mc_blocks=spec.mc_dropout_blocks,
+            )
+            if name in latency:
+                table = dataclasses.replace(
+                    table, latency_one_ms=latency[name][0], latency_batch8_ms=latency[name][1]
+                )
+            named.append((name, table))
+            data.setdefault(str(d), {})[name] = dataclasses.asdict(table)
+        first = named[0][1]
+        lines += [
+            "",
+            f"Table I on {d} [{split}], {first.n_samples} samples, "
+            f"{first.n_unknown_cells} unknown area cells, dropout seed {seed}",
+            format_tables(named),
+        ]
+    if latency:
+        lines += [
+            "",
+            f"latency: this CPU, {threads} thread(s), best of 5 (wall; load not controlled)",
+        ]
+    return ModelsReport("\n".join(lines), data)
+
+
+def _evaluate_weights(
+    weights: Path,
+    data: Path,
+    split: str,
+    n_samples: int,
+    seed: int,
+    device: str,
+    threads: int,
+    json_out: Path | None,
+    card: Path | None,
+    *,
+    calibration: Path | None = None,
+    calibration_limit: int | None = None,
+) -> None:
+    """Table I of one weights file on one dataset (and its card, and its calibration)."""
+    import dataclasses
 
     from explorer.prediction.weights import load_weights
     from explorer.training.card import model_card, table_json, write_model_card
@@ -161,8 +326,6 @@ def evaluate_model_command(
     from explorer.training.evaluate import evaluate_model
     from explorer.training.latency import inference_benchmark
 
-    _one_thread()
-    torch.set_num_threads(threads)
     weights = resolve_data_path(weights)
     table = evaluate_model(
         weights,
@@ -201,3 +364,23 @@ def evaluate_model_command(
         )
         write_model_card(card, text)
         print(f"wrote {card}")
+    if calibration is not None:
+        from analysis.calibration import format_row, split_report
+        from explorer.prediction.infer import Predictor
+
+        predictor = Predictor.load(weights, device=device)
+        rows = split_report(
+            predictor,
+            data,
+            calibration,
+            split=split,
+            seed=seed,
+            limit=calibration_limit,
+            progress=lambda done: print(
+                f"calibration: {done} samples", file=sys.stderr, flush=True
+            ),
+        )
+        print(f"calibration on {data} [{split}]:")
+        for r in rows:
+            print(format_row(r))
+        print(f"wrote {calibration / 'calibration.md'}")

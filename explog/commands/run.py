@@ -85,6 +85,7 @@ def _run_and_report(args: RunArgs, live: Live | None) -> None:
             out,
             name=name,
             rrd=args.rrd,
+            snapshots=args.snapshots,
             overwrite=args.overwrite,
             progress=args.progress,
             live=live,

@@ -100,7 +100,12 @@ def sweep_command(
     ] = "local",
     workers: Annotated[int, typer.Option(help="Worker processes (local Ray: its CPUs).")] = 2,
     address: Annotated[
-        str | None, typer.Option(help="Ray cluster to join (ray://HOST:PORT or auto).")
+        str | None,
+        typer.Option(
+            help="Ray cluster to join: HOST:PORT of its head (ray start --head --port PORT; "
+            "6379 by default) or auto (the cluster started on this machine). ray://HOST:PORT "
+            "(Ray Client) needs pip install 'ray[client]'."
+        ),
     ] = None,
     reuse_stale: Annotated[
         bool,

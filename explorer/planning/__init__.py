@@ -8,13 +8,14 @@
 
 from explorer.planning.decision import Decision, decide
 from explorer.planning.frontiers import detect_frontiers
-from explorer.planning.goal import GoalChoice, choose_goal
+from explorer.planning.goal import GoalChoice, best_viewpoints, choose_goal
 from explorer.planning.paths import astar, distance_field, inflate, sees_any, shortcut_path
 
 __all__ = [
     "Decision",
     "GoalChoice",
     "astar",
+    "best_viewpoints",
     "choose_goal",
     "decide",
     "detect_frontiers",

@@ -40,14 +40,22 @@ def choose_goal(
     ``value`` (V,) float64 the metric's value at its best yaw, ``path_cost_m(k)`` the path
     length in metres from the robot to viewpoint k (asked only for each frontier's best
     viewpoint). None when there is no viewpoint. Frontiers are visited in increasing index."""
-    if len(frontier_index) == 0:
-        return None
     best: GoalChoice | None = None
-    for f in np.unique(frontier_index):
-        idx = np.flatnonzero(frontier_index == f)
-        k = int(idx[np.argmax(value[idx])])
+    for f, k in best_viewpoints(frontier_index, value):
         cost_m = float(path_cost_m(k))
         utility = float(value[k]) * math.exp(-distance_weight_per_m * cost_m)
         if best is None or utility > best.utility:
-            best = GoalChoice(k, int(f), cost_m, utility)
+            best = GoalChoice(k, f, cost_m, utility)
     return best
+
+
+def best_viewpoints(frontier_index: np.ndarray, value: np.ndarray) -> list[tuple[int, int]]:
+    """(frontier i, V_i) for every frontier, in increasing frontier index: V_i is the index of
+    the first maximum of ``value`` among the frontier's viewpoints (the first NaN if it has
+    one). :func:`choose_goal` values each frontier at these viewpoints; the offline
+    comparison (``analysis.compare.frontier_values``) does too."""
+    out: list[tuple[int, int]] = []
+    for f in np.unique(frontier_index):
+        idx = np.flatnonzero(frontier_index == f)
+        out.append((int(f), int(idx[np.argmax(value[idx])])))
+    return out

@@ -200,17 +200,26 @@ def decode_fast(
     folded: list[FoldedBlock] | None = None,
     frontiers_per_chunk: int = 2,
     combined: bool = True,
+    mc_blocks: int | None = None,
 ) -> torch.Tensor:
     """Sigmoid outputs ``(n_s, F, A, A)`` over the area, from encoder features of F frontiers.
 
     keeps: per block ``(n_s, F, C_k)`` masks, as for the naive path. ``combined=False`` runs
     the four phase convolutions one by one (the same bits, slower; see the module doc).
+    ``mc_blocks``: MC dropout only in the last this many decoder blocks (default: all). The
+    earlier blocks apply dropout's expectation, which inverted dropout makes the identity
+    (:func:`explorer.prediction.model.expectation_masks`: the naive path with those masks
+    gives the same numbers), so they run once per frontier and their masks are not read.
     """
     folded = folded or [fold_block(b) for b in model.decoder]
     windows = fast_windows(model)
     n_samples, n_front = keeps[0].shape[:2]
     skips = model.skip_features(feats)
+    n_blocks = len(model.decoder)
+    first_mc = n_blocks - (n_blocks if mc_blocks is None else mc_blocks)
+    assert 0 <= first_mc <= n_blocks, f"mc_blocks must lie in [0, {n_blocks}], got {mc_blocks}"
     scale = [1.0 / (1.0 - b.dropout.p) for b in model.decoder]
+    head_w = model.head.weight[0, :, 0, 0]
     out = []
     for c0 in range(0, n_front, frontiers_per_chunk):
         fs = slice(c0, min(c0 + frontiers_per_chunk, n_front))
@@ -219,8 +228,11 @@ def decode_fast(
         skip0 = skips[0]
         assert skip0 is not None
         y = _block(folded[0], feats[4][fs], 0, skip0[fs], lo, hi, size, combined)
-        y = y.repeat(n_samples, 1, 1, 1)  # (n_s * f, C, h, w), pass-major
-        for k in range(len(model.decoder)):
+        # Rows stay one per frontier until the first block whose masks differ between the
+        # passes; from there on they are n_s * f, pass-major. The last block's masks are
+        # folded into the head's weights instead (a channel contraction per pass).
+        repeated = False
+        for k in range(n_blocks):
             if k:
                 size *= 2
                 skip = skips[k]
@@ -234,11 +246,22 @@ def decode_fast(
                     size,
                     combined,
                 )
+            if k < first_mc or (k == n_blocks - 1 and not repeated):
+                continue  # expectation (identity), or folded into the head below
+            if not repeated:
+                y = y.repeat(n_samples, 1, 1, 1)  # (n_s * f, C, h, w), pass-major
+                repeated = True
             keep = keeps[k][:, fs].reshape(y.shape[0], -1) * scale[k]
             y = y.mul_(keep[:, :, None, None])
         # The 1x1 head as a channel contraction: oneDNN is slow for one output channel.
-        logits = torch.einsum("bchw,c->bhw", y, model.head.weight[0, :, 0, 0])
         assert model.head.bias is not None
-        probs = torch.sigmoid(logits + model.head.bias[0])
-        out.append(probs.view(n_samples, -1, *probs.shape[1:]))
+        if repeated:
+            logits = torch.einsum("bchw,c->bhw", y, head_w)
+            logits = logits.view(n_samples, -1, *logits.shape[1:])
+        else:  # one row per frontier: the passes differ only in the last block's masks
+            w = head_w.expand(n_samples, y.shape[0], -1)
+            if first_mc < n_blocks:
+                w = w * (keeps[-1][:, fs] * scale[-1])
+            logits = torch.einsum("fchw,sfc->sfhw", y, w)
+        out.append(torch.sigmoid(logits + model.head.bias[0]))
     return torch.cat(out, dim=1)

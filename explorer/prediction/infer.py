@@ -21,7 +21,7 @@ import torch
 
 from explorer.prediction import crops
 from explorer.prediction.fast import FoldedBlock, decode_fast, encode_fast, fold_block
-from explorer.prediction.model import UNet
+from explorer.prediction.model import UNet, expectation_masks
 from explorer.records import PredictionSet
 
 
@@ -87,16 +87,26 @@ def mc_predict_fast(
     frontiers_per_chunk: int = 2,
     folded: list[FoldedBlock] | None = None,
     stats: NetworkStats | None = None,
+    mc_blocks: int | None = None,
 ) -> McResult:
     """Same result as :func:`mc_predict_naive` to float rounding (see :mod:`fast`).
 
     ``folded``: the model's :func:`fold_block` results, if the caller caches them.
     ``stats``: totals to add this call's encoder and decoder wall times to.
+    ``mc_blocks``: MC dropout in the last this many decoder blocks only (default all); the
+    same as the naive path with :func:`expectation_masks`.
     """
     t0 = time.perf_counter()
     feats = encode_fast(model, x)
     t1 = time.perf_counter()
-    probs = decode_fast(model, feats, keeps, folded=folded, frontiers_per_chunk=frontiers_per_chunk)
+    probs = decode_fast(
+        model,
+        feats,
+        keeps,
+        folded=folded,
+        frontiers_per_chunk=frontiers_per_chunk,
+        mc_blocks=mc_blocks,
+    )
     result = _moments(probs)
     if stats is not None:
         stats.frontiers += int(x.shape[0])
@@ -123,8 +133,18 @@ def resolve_device(device: str) -> str:
 class Predictor:
     """The trained network in eval mode with MC dropout; one call predicts a whole step."""
 
-    def __init__(self, model: UNet, *, device: str = "cpu", weights_sha256: str = "") -> None:
+    def __init__(
+        self,
+        model: UNet,
+        *,
+        device: str = "cpu",
+        weights_sha256: str = "",
+        mc_blocks: int | None = None,
+    ) -> None:
         self.model = model.eval().to(device)
+        self.mc_blocks = mc_blocks
+        """MC dropout in the last this many decoder blocks only (None: all of them); the
+        earlier ones run once per frontier with dropout's expectation."""
         self.weights_sha256 = weights_sha256
         """sha256 of the weights file loaded ("" when built from a model in memory)."""
         self.device = device
@@ -138,13 +158,17 @@ class Predictor:
         return replace(self._stats)
 
     @staticmethod
-    def load(weights_path: str | Path, *, device: str = "cpu") -> Predictor:
+    def load(
+        weights_path: str | Path, *, device: str = "cpu", mc_blocks: int | None = None
+    ) -> Predictor:
         """Load a safetensors weights file; InputError on a missing/corrupt/mismatched file."""
         from explorer.prediction.weights import load_weights
 
         dev = resolve_device(device)
         loaded = load_weights(weights_path, device=dev)
-        return Predictor(loaded.model, device=dev, weights_sha256=loaded.sha256)
+        return Predictor(
+            loaded.model, device=dev, weights_sha256=loaded.sha256, mc_blocks=mc_blocks
+        )
 
     def inputs(
         self, log_odds: np.ndarray, observed: np.ndarray, centroids_ij: np.ndarray
@@ -178,8 +202,16 @@ class Predictor:
         gen = dropout_generator(seed, step)
         keeps = self.model.draw_keep_masks(gen, (n_samples, centroids.shape[0]))
         if fast:
-            result = mc_predict_fast(self.model, x, keeps, folded=self.folded, stats=self._stats)
+            result = mc_predict_fast(
+                self.model,
+                x,
+                keeps,
+                folded=self.folded,
+                stats=self._stats,
+                mc_blocks=self.mc_blocks,
+            )
         else:
+            keeps = expectation_masks(self.model, keeps, self.mc_blocks)
             result = mc_predict_naive(self.model, x, keeps)
         return PredictionSet(
             offsets_ij=crops.area_offset_ij(centroids, area_size=area),

@@ -225,6 +225,23 @@ class UNet(nn.Module):
         return out
 
 
+def expectation_masks(
+    model: UNet, keeps: list[torch.Tensor], mc_blocks: int | None
+) -> list[torch.Tensor]:
+    """``keeps`` with every block before the last ``mc_blocks`` set to dropout's expectation.
+
+    A mask filled with ``1 - p`` makes :class:`MCDropout` the identity (inverted dropout
+    scales by ``1/(1-p)``): those blocks are deterministic, as in training's validation pass.
+    ``mc_blocks=None``: all blocks keep MC dropout (``keeps`` unchanged).
+    """
+    n_blocks = len(model.decoder)
+    if mc_blocks is None or mc_blocks >= n_blocks:
+        return keeps
+    keep_p = 1.0 - model.config.dropout_p
+    first_mc = n_blocks - mc_blocks
+    return [torch.full_like(k, keep_p) if i < first_mc else k for i, k in enumerate(keeps)]
+
+
 @torch.no_grad()
 def initialize(model: nn.Module, generator: torch.Generator) -> None:
     """Seeded initialisation (the global RNG that nn layers use is never relied on).

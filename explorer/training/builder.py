@@ -40,7 +40,7 @@ def build_dataset(
     plan_fn: PlanFn = build_plan_samples,
 ) -> Path:
     """Build (or finish building) the dataset; returns the manifest path."""
-    from tqdm import tqdm
+    from explorer.progress import progress_bar
 
     Path(config.out_dir).mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
@@ -53,7 +53,7 @@ def build_dataset(
             todo.append((seed, split))
     write_manifest(config, rows)
     failed: list[str] = []
-    bar = tqdm(total=len(todo), desc="plans", unit="plan", disable=not progress)
+    bar = progress_bar(len(todo), desc="plans", unit="plan", enabled=progress)
     bar.set_postfix(samples=sum(r["samples"] for r in rows))
     try:
         if workers <= 1:

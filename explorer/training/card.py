@@ -112,7 +112,20 @@ def model_card(
     return "\n".join(lines)
 
 
+KEPT_SECTION = "## Calibration"
+"""The card's one hand-written section (copied in from ``evaluate-model --calibration``
+reports): a rewrite of the card keeps it, before the latency section."""
+_BEFORE = "## Inference latency"
+
+
 def write_model_card(path: str | Path, text: str) -> None:
+    """Write the card ``text``, keeping the :data:`KEPT_SECTION` of the card already there."""
+    old = Path(path).read_text() if Path(path).is_file() else ""
+    if KEPT_SECTION in old and KEPT_SECTION not in text and _BEFORE in text:
+        start = old.index(KEPT_SECTION)
+        end = old.find("\n## ", start + len(KEPT_SECTION))
+        kept = old[start : end + 1 if end >= 0 else len(old)].rstrip("\n") + "\n\n"
+        text = text.replace(_BEFORE, kept + _BEFORE, 1)
     atomic_write(path, text, make_parents=False)
 
 

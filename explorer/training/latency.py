@@ -171,3 +171,94 @@ def _measure(
         encoder_plain_ms=encoder_plain,
         encoder_fast_ms=encoder_fast,
     )
+
+
+@dataclass(frozen=True)
+class ModelCost:
+    """The network's time per frontier of one named prediction model (best of repeats)."""
+
+    name: str
+    n_samples: int
+    mc_dropout_blocks: int
+    encoder_ms: float  # wall, per frontier
+    decoder_ms: float  # wall, per frontier: the n_s decoder passes and the moments
+    encoder_cpu_ms: float  # the same in this process's CPU time
+    decoder_cpu_ms: float
+
+    def line(self) -> str:
+        blocks = "all 5 blocks" if self.mc_dropout_blocks >= 5 else "the last block"
+        if 1 < self.mc_dropout_blocks < 5:
+            blocks = f"the last {self.mc_dropout_blocks} blocks"
+        return (
+            f"  {self.name:5} (MC dropout in {blocks}, n_s = {self.n_samples}): encoder "
+            f"{self.encoder_ms:.1f}; {self.encoder_cpu_ms:.1f} ms, decoder passes "
+            f"{self.decoder_ms:.1f}; {self.decoder_cpu_ms:.1f} ms, total "
+            f"{self.encoder_ms + self.decoder_ms:.1f}; "
+            f"{self.encoder_cpu_ms + self.decoder_cpu_ms:.1f} ms per frontier"
+        )
+
+
+def _best_wall_cpu(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Best wall and best CPU seconds of ``fn`` over ``repeats`` runs after one warm-up."""
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu)
+
+
+def _model_cost(name: str, n_frontiers: int, repeats: int) -> ModelCost:
+    from explorer.config import PREDICTION_MODELS
+    from explorer.paths import resolve_data_path
+    from explorer.prediction.fast import decode_fast
+    from explorer.prediction.infer import _moments, dropout_generator
+
+    spec = PREDICTION_MODELS[name]
+    k = spec.mc_dropout_blocks
+    predictor = Predictor.load(resolve_data_path(spec.weights_path), mc_blocks=k)
+    rng = np.random.default_rng(0)
+    shape = (240, 240)
+    log_odds = rng.normal(0.0, 1.0, shape).astype(np.float32)
+    observed = rng.random(shape) < 0.5
+    log_odds[~observed] = 0.0
+    x = predictor.inputs(log_odds, observed, rng.uniform(40, 200, (n_frontiers, 2)))
+    model = predictor.model
+    keeps = model.draw_keep_masks(dropout_generator(0, 1), (spec.n_samples, n_frontiers))
+    feats = encode_fast(model, x)
+    enc = _best_wall_cpu(lambda: encode_fast(model, x), repeats)
+    dec = _best_wall_cpu(
+        lambda: _moments(decode_fast(model, feats, keeps, folded=predictor.folded, mc_blocks=k)),
+        repeats,
+    )
+    per = 1e3 / n_frontiers
+    return ModelCost(
+        name=name,
+        n_samples=spec.n_samples,
+        mc_dropout_blocks=k,
+        encoder_ms=enc[0] * per,
+        decoder_ms=dec[0] * per,
+        encoder_cpu_ms=enc[1] * per,
+        decoder_cpu_ms=dec[1] * per,
+    )
+
+
+def model_costs(
+    names: tuple[str, ...] | None = None, *, n_frontiers: int = 8, repeats: int = 5
+) -> list[ModelCost]:
+    """Encoder and decoder time per frontier of each named prediction model
+    (explorer.config.PREDICTION_MODELS) on the same synthetic crops, one thread."""
+    import torch
+
+    from explorer.config import PREDICTION_MODELS
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return [
+            _model_cost(name, n_frontiers, repeats) for name in names or tuple(PREDICTION_MODELS)
+        ]
+    finally:
+        torch.set_num_threads(old)

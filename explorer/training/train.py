@@ -49,18 +49,71 @@ class TrainResult:
 
 
 def _batch(
-    data: SplitData, idx: np.ndarray, flips: np.ndarray | None, area: int, device: str
+    data: SplitData,
+    idx: np.ndarray,
+    flips: np.ndarray | None,
+    area: int,
+    device: str,
+    soft: tuple[np.ndarray, float] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Input (B, 4, S, S) and central-area target (B, A, A) of samples ``idx``."""
+    """Input (B, 4, S, S) and central-area target (B, A, A) of samples ``idx``.
+
+    ``soft``: (teacher means (N, A, A) of the split, weight w): the target is
+    ``w * teacher + (1 - w) * label`` (flipped with the sample; the area is centred)."""
     codes, target = data.codes[idx], data.target[idx]
+    teacher = None if soft is None else soft[0][idx].astype(np.float32)
     if flips is not None:
         h, v = flips[:, 0], flips[:, 1]
         codes, target = codes.copy(), target.copy()
         codes[h], target[h] = codes[h][:, :, ::-1], target[h][:, :, ::-1]
         codes[v], target[v] = codes[v][:, ::-1], target[v][:, ::-1]
+        if teacher is not None:
+            teacher[h], teacher[v] = teacher[h][:, :, ::-1], teacher[v][:, ::-1]
+            teacher = teacher.copy()
     x = torch.from_numpy(crops.codes_to_input(codes, area_size=area)).to(device)
-    t = torch.from_numpy(crops.area_of(target, area_size=area).astype(np.float32)).to(device)
+    label = crops.area_of(target, area_size=area).astype(np.float32)
+    if soft is not None and teacher is not None:
+        label = soft[1] * teacher + (1.0 - soft[1]) * label
+    t = torch.from_numpy(np.ascontiguousarray(label)).to(device)
     return x, t
+
+
+def teacher_means(
+    teacher_path: str | Path, data_dir: str | Path, split: str, *, cache: Path
+) -> np.ndarray:
+    """The teacher's prediction at dropout's expectation (one deterministic pass, every
+    decoder block's masks at 1 - p: what its MC mean estimates) over the area of every sample
+    of a split, float16 ``(N, A, A)``; cached in ``cache`` (keyed by the teacher's sha256 and
+    the split's files), so that a resumed run reads the targets it started with."""
+    import hashlib
+    import json
+
+    from explorer.paths import resolve_data_path
+    from explorer.prediction.infer import Predictor, mc_predict_fast
+
+    predictor = Predictor.load(resolve_data_path(teacher_path))
+    manifest = read_manifest(data_dir)
+    files = [p["sha256"] for p in manifest["plans"] if p["split"] == split]
+    key = hashlib.sha256(
+        json.dumps([predictor.weights_sha256, files, "expectation"]).encode()
+    ).hexdigest()[:16]
+    path = cache / f"teacher_{split}_{key}.npy"
+    if path.is_file():
+        return np.load(path)
+    cfg = predictor.config
+    data = load_split(data_dir, split, size=cfg.input_size)
+    out = np.empty((data.size, cfg.area_size, cfg.area_size), np.float16)
+    batch = 8
+    for b0 in range(0, data.size, batch):
+        codes = data.codes[b0 : b0 + batch]
+        x = torch.from_numpy(crops.codes_to_input(codes, area_size=cfg.area_size))
+        keeps = [torch.ones((1, codes.shape[0], c)) for c in cfg.decoder_widths]  # unread
+        mean = mc_predict_fast(predictor.model, x, keeps, folded=predictor.folded, mc_blocks=0).mean
+        out[b0 : b0 + batch] = mean.numpy().astype(np.float16)
+    with atomic_path(path, make_parents=False) as tmp:
+        with open(tmp, "wb") as fh:
+            np.save(fh, out)
+    return out
 
 
 def _area_logits(model: UNet, x: torch.Tensor, keeps: list[torch.Tensor]) -> torch.Tensor:
@@ -115,7 +168,7 @@ def train(
     log: Callable[[str], None] | None = None,
 ) -> TrainResult | None:
     """Train (or resume) ``config``; returns None if stopped early (``max_steps``, SIGTERM)."""
-    from tqdm import tqdm
+    from explorer.progress import progress_bar
 
     torch.set_num_threads(threads)
     dev = resolve_device(device)
@@ -133,6 +186,14 @@ def train(
     tc, mc = config.train, config.model
     train_data = load_split(data_dir, "train", size=mc.input_size)
     val_data = load_split(data_dir, "val", size=mc.input_size)
+    soft = None
+    if tc.teacher:
+        t0 = time.perf_counter()
+        means = teacher_means(tc.teacher, data_dir, "train", cache=run)
+        if means.shape != (train_data.size, mc.area_size, mc.area_size):
+            raise InputError(f"teacher {tc.teacher}: area {means.shape[1:]} is not the model's")
+        soft = (means, tc.teacher_weight)
+        say(f"teacher means of {means.shape[0]} samples ({time.perf_counter() - t0:.0f} s)")
     seeds = np.random.SeedSequence(tc.seed).spawn(3)
     model = UNet(mc)
     initialize(model, torch.Generator().manual_seed(int(seeds[0].generate_state(1)[0])))
@@ -190,11 +251,11 @@ def train(
             order = rng.permutation(train_data.size)
             flips = rng.random((train_data.size, 2)) < 0.5 if tc.flips else None
             model.train()
-            bar = tqdm(
-                total=steps_per_epoch,
+            bar = progress_bar(
+                steps_per_epoch,
                 initial=state["batch"],
                 desc=f"epoch {epoch}",
-                disable=not progress,
+                enabled=progress,
                 unit="step",
             )
             t_mark = t_last = time.perf_counter()
@@ -206,7 +267,7 @@ def train(
                     for g in opt.param_groups:
                         g["lr"] = 0.5 * tc.lr * (1 + math.cos(math.pi * step / total_steps))
                 x, t = _batch(
-                    train_data, idx, None if flips is None else flips[idx], mc.area_size, dev
+                    train_data, idx, None if flips is None else flips[idx], mc.area_size, dev, soft
                 )
                 keeps = model.draw_keep_masks(gen, (len(idx),))
                 loss = F.binary_cross_entropy_with_logits(_area_logits(model, x, keeps), t)

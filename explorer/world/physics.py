@@ -77,6 +77,9 @@ class World:
         self.yaw_rad = float(start.yaw_rad)
         self._query_filter = pymunk.ShapeFilter(mask=_WALLS)
         self._query_info = pymunk._chipmunk_cffi.ffi.new("cpSegmentQueryInfo *")
+        self.motion: list[tuple[float, float, float, float]] = []
+        """Every :meth:`advance` call's arguments since the last :meth:`take_motion`: what a
+        state snapshot stores of the physics (replaying them rebuilds the space exactly)."""
 
     def reseed_noise(self, rng: np.random.Generator) -> None:
         """Draw the range noise from ``rng`` from now on (a branch's replicate)."""
@@ -87,8 +90,21 @@ class World:
         x, y = self.body.position
         return Pose2D(float(x), float(y), self.yaw_rad)
 
+    def take_motion(self) -> np.ndarray:
+        """(N, 4) float64: the advance calls since the last take (and forget them)."""
+        out = np.array(self.motion, np.float64).reshape(-1, 4)
+        self.motion.clear()
+        return out
+
+    def replay(self, motion: np.ndarray) -> None:
+        """Repeat logged advance calls (a restored snapshot): the same pymunk calls with the
+        same arguments on a space built the same way give the same contacts, body and yaw."""
+        for vx, vy, omega, dt in np.asarray(motion, np.float64).tolist():
+            self.advance(vx, vy, omega, dt)
+
     def advance(self, vx_mps: float, vy_mps: float, omega_radps: float, dt_s: float) -> None:
         """Move for dt seconds with the given world-frame velocity and turn rate."""
+        self.motion.append((float(vx_mps), float(vy_mps), float(omega_radps), float(dt_s)))
         n = self.robot_config.physics_substeps
         h = dt_s / n
         # Commanded once per call: within the call the contact solver owns the velocity, so

@@ -122,6 +122,13 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
             ("double", "sim_time_s", 2, ""),
             ("Pose2D", "pose", 3, ""),
             ("double", "coverage", 4, ""),
+            (
+                "Array",
+                "ranges_m",
+                5,
+                "(B,) float64 beam ranges, NaN: no return (only with sensor.log_all_scans; "
+                "schema 2.2 on)",
+            ),
         ),
     ),
     (
@@ -182,6 +189,39 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
             ("double", "distance_after_99_m", 16, "NaN: never reached"),
             ("int64", "decisions_after_99", 17, "goals chosen at coverage >= 99%"),
             ("bytes", "run_id", 18, "the run's id, as in every step (schema 2.1 on)"),
+            (
+                "double",
+                "coverage_observable",
+                19,
+                "observed over observable free cells at the end (explorer.observable); NaN: "
+                "not computed (interrupted); schema 2.2 on",
+            ),
+        ),
+    ),
+    (
+        "Snapshot",
+        "The rollout's state at the start of a decision beside its step record (topic "
+        "/explog/snapshot, optional: explog branch restores it instead of re-simulating).",
+        (
+            ("int64", "step", 1, "decision step"),
+            ("int64", "ticks", 2, "scan periods simulated"),
+            ("double", "path_length_m", 3, ""),
+            ("double", "yaw_rad", 4, "the body's yaw"),
+            (
+                "Array",
+                "motion",
+                5,
+                "(N, 4) float64 vx, vy, omega, dt of the physics' advance "
+                "calls since the previous snapshot",
+            ),
+            ("string", "rng_states", 6, "JSON: numpy bit generator state by stream name"),
+            ("uint64", "dropout_seed", 7, ""),
+            ("Array", "attempt_cells", 8, "(M,) int64 flat indices of cells with attempts"),
+            ("Array", "attempt_counts", 9, "(M,) int16 unsuccessful attempts there"),
+            ("Array", "end_game_time_s", 10, "(3,) float64 first time at 90/95/99%, NaN: not yet"),
+            ("Array", "end_game_path_m", 11, "(3,) float64 path length then"),
+            ("int64", "decisions_after_99", 12, ""),
+            ("bytes", "run_id", 13, "the run's id, as in every step"),
         ),
     ),
 )
@@ -251,3 +291,4 @@ Prediction = message_class("Prediction")
 TimingEntry = message_class("TimingEntry")
 Timing = message_class("Timing")
 Status = message_class("Status")
+Snapshot = message_class("Snapshot")

@@ -1,4 +1,5 @@
-"""The reliability campaign (``python -m tests.reliability``): damaged logs, kills, bad input.
+"""The reference-log part of the reliability campaign (``python -m tests.reliability``, which
+runs it with :mod:`tests.reliability.hardening`): damaged logs, kills, bad input.
 
 Three parts, each with fixed seeded counts, printing outcome counts:
 
@@ -438,3 +439,20 @@ def format_campaign(
     for cls, ok, line in bad:
         lines.append(f"  {'ok ' if ok else 'BAD'} {cls:<30} {line[:100]}")
     return "\n".join(lines)
+
+
+def campaign_problems(
+    damage: DamageCounts, kills: list[KillResult], bad: list[tuple[str, bool, str]]
+) -> int:
+    """What :func:`format_campaign` reports that must be 0: tracebacks, hangs and silently
+    wrong reads of damaged copies, unreadable logs and logs not an exact prefix after a kill,
+    more than one step lost by a writer kill, bad inputs not handled cleanly."""
+    wrong = sum(
+        v
+        for outcome in damage.outcomes.values()
+        for k, v in outcome.items()
+        if any(word in k for word in ("traceback", "hang", "wrong"))
+    )
+    lost = [r.handed - r.logged for r in kills if r.kind == "writer" and r.logged >= 0]
+    broken = sum(r.logged < 0 or not r.prefix for r in kills)
+    return wrong + broken + sum(n > 1 for n in lost) + sum(not ok for _c, ok, _l in bad)

@@ -1,20 +1,21 @@
-"""Issue 26's reliability campaign: ``python -m tests.campaign [--full] [--ray]``.
+"""The hardening part of the reliability campaign (issue 26), run by ``python -m
+tests.reliability`` (``--quick``: its in-process part only).
 
-Prints counts, which the issue's "done when" wants at 0 (and resume at exactly once):
+Counts, which the issue's "done when" wants at 0 (and resume at exactly once):
 
 - **damaged logs**: seeded damaged copies of a synthetic log (cuts, a flipped byte in every
   region, zeroed pages, appended garbage, junk files, crafted inconsistent logs) and
   *splices*: the run description or provenance attachment of another run's log (valid CRC)
   put into this one, kept complete or cut at many places. Each is read with ``read_log``
-  (``--full``: also through ``info``, ``verify`` and ``replay``). Counted: tracebacks (an
+  (the full campaign: also through ``info``, ``verify`` and ``replay``). Counted: tracebacks (an
   exception other than the one-line InputError), hangs (no answer in 60 s) and *silently
   wrong* reads: accepted although its steps are not an exact prefix of the truth, its
   description or provenance is not the truth's, a crafted or spliced copy accepted, or a
   cut copy called complete;
-- **bad inputs**: every case of ``tests/hardening_cases.py`` (``--full``: each in its own
-  ``explog`` process with a 120 s limit), counted when it does not exit 2 or prints more
+- **bad inputs**: every case of ``tests/hardening_cases.py`` (the full campaign: each in its
+  own ``explog`` process with a 120 s limit), counted when it does not exit 2 or prints more
   than one line;
-- **sweep resume** (``--full``): a pool sweep (``--ray``: and a Ray sweep) stopped by SIGTERM
+- **sweep resume** (full campaign): a pool sweep (``--ray``: and a Ray sweep) stopped by SIGTERM
   to its driver and by SIGINT to its process group, then run again: the rerun must run
   every interrupted run exactly once, and a third run none.
 
@@ -24,7 +25,6 @@ in-process in ``make test``.
 
 from __future__ import annotations
 
-import argparse
 import os
 import signal
 import subprocess
@@ -39,9 +39,9 @@ from types import FrameType
 
 import numpy as np
 
-from tests.reliability.campaign import _Hang
+from tests.reliability.campaign import _Hang, _invoke, _step_key
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HANG_S = 60  # a read longer than this is a hang (the CLI runner has its own)
 
 
@@ -56,16 +56,6 @@ class Counts:
 
 def _alarm(signum: int, frame: FrameType | None) -> None:
     raise _Hang
-
-
-def _step_key(step) -> bytes:  # type: ignore[no-untyped-def]
-    from recorder import codec
-
-    parts = [codec.encode_step(step).SerializeToString(deterministic=True)]
-    parts += [np.ascontiguousarray(step.log_odds).tobytes(), step.observed.tobytes()]
-    if step.prediction is not None:
-        parts += [step.prediction.mean.tobytes(), step.prediction.variance.tobytes()]
-    return b"".join(parts)
 
 
 def _write(out: Path, seed: int) -> Path:
@@ -166,14 +156,6 @@ def judge(path: Path, truth, must_refuse: bool) -> str:  # type: ignore[no-untyp
         whole = len(keys) == len(truth_keys) and log.status == truth.status
         return "exact" if whole else "wrong"
     return "prefix" if log.truncated else "wrong"
-
-
-def _invoke(args: list[str]) -> str:
-    """One CLI command in-process: "exit N", "traceback" or "hang" (the reliability
-    campaign's runner)."""
-    from tests.reliability.campaign import _invoke as invoke
-
-    return invoke(args)
 
 
 def damage_campaign(*, scale: int = 1, cli: bool = False) -> Counts:
@@ -331,39 +313,33 @@ def resume_campaign(executor: str, signum: int, group: bool, delay_s: float) -> 
         }
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tests.campaign", description=__doc__)
-    parser.add_argument("--full", action="store_true", help="CLI, subprocesses, sweep kills")
-    parser.add_argument("--ray", action="store_true", help="also stop and resume a Ray sweep")
-    parser.add_argument("--scale", type=int, default=1, help="copies per class x SCALE")
-    args = parser.parse_args(argv)
-    t0 = time.perf_counter()
-    damage = damage_campaign(scale=args.scale, cli=args.full)
-    print(f"damaged logs: {sum(damage.copies.values())} copies ({dict(damage.copies)})")
-    print(f"  outcomes: {dict(damage.outcomes)}")
+def run_hardening(*, full: bool, ray: bool = False, scale: int = 1) -> tuple[list[str], int]:
+    """The hardening campaign's report lines and its number of problems (``full``: through the
+    CLI, bad inputs in subprocesses, sweep kills; ``ray``: a Ray sweep's too)."""
+    lines = []
+    damage = damage_campaign(scale=scale, cli=full)
+    lines.append(f"damaged logs: {sum(damage.copies.values())} copies ({dict(damage.copies)})")
+    lines.append(f"  outcomes: {dict(damage.outcomes)}")
     bad = damage.bad()
-    print(f"  tracebacks {bad['traceback']}, hangs {bad['hang']}, silently wrong {bad['wrong']}")
-    inputs = bad_input_campaign(subprocesses=args.full)
+    lines.append(
+        f"  tracebacks {bad['traceback']}, hangs {bad['hang']}, silently wrong {bad['wrong']}"
+    )
+    inputs = bad_input_campaign(subprocesses=full)
     failing = {k: v for k, v in inputs.items() if v != "ok"}
-    print(
+    lines.append(
         f"bad inputs: {len(inputs)}; without exit 2 or with more than one line: {len(failing)}"
         + "".join(f"\n  {k}: {v}" for k, v in failing.items())
     )
     problems = sum(bad.values()) + len(failing)
-    if args.full:
-        executors = ["local"] + (["ray"] if args.ray else [])
+    if full:
+        executors = ["local"] + (["ray"] if ray else [])
         for executor in executors:
             for signum, group in ((signal.SIGTERM, False), (signal.SIGINT, True)):
                 r = resume_campaign(executor, signum, group, delay_s=1.0)
                 who = "group" if group else "driver"
-                print(f"sweep {executor}, {signal.Signals(signum).name} to the {who}: {r}")
+                lines.append(f"sweep {executor}, {signal.Signals(signum).name} to the {who}: {r}")
                 expected = 128 + signum
                 exact = r.get("rerun ran") == r.get("not done") and r.get("third run ran") == 0
                 if r.get("exit") != expected or not exact:
                     problems += 1
-    print(f"campaign: {problems} problems in {time.perf_counter() - t0:.0f} s")
-    return 1 if problems else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return lines, problems
