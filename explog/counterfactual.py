@@ -103,21 +103,26 @@ def _marker(out: Path) -> dict[str, Any] | None:
 
 def parse_steps(text: str, n_decisions: int, coverages: Sequence[float] = ()) -> list[int]:
     """``all`` -> every decision with a goal; ``cov>=C`` -> the first decision at coverage C
-    or more (none if the run never reaches it); ``K,K,...`` -> those."""
-    if text == "all":
+    or more (none if the run never reaches it); ``K,K,...`` -> those; terms may be mixed,
+    ``cov>=0.9,cov>=0.95,cov>=0.99`` giving the first decision at each coverage."""
+    if text.strip() == "all":
         return list(range(n_decisions))
-    if text.startswith("cov>="):
+    steps: set[int] = set()
+    for term in (t.strip() for t in text.split(",")):
+        if not term:
+            continue
+        if term.startswith("cov>="):
+            try:
+                c = float(term.removeprefix("cov>="))
+            except ValueError:
+                raise InputError(f"--steps cov>=C takes a number, got {term!r}") from None
+            steps.update([k for k, cov in enumerate(coverages[:n_decisions]) if cov >= c][:1])
+            continue
         try:
-            c = float(text.removeprefix("cov>="))
+            steps.add(int(term))
         except ValueError:
-            raise InputError(f"--steps cov>=C takes a number, got {text!r}") from None
-        first = [k for k, cov in enumerate(coverages[:n_decisions]) if cov >= c]
-        return first[:1]
-    try:
-        steps = sorted({int(t) for t in text.split(",") if t.strip()})
-    except ValueError:
-        raise InputError(f"--steps takes all or K,K,..., got {text!r}") from None
-    return steps
+            raise InputError(f"--steps takes all, K,K,... or cov>=C terms, got {text!r}") from None
+    return sorted(steps)
 
 
 def same_choice(log: Any, k: int, method: str) -> bool:
@@ -158,6 +163,7 @@ class Row:
     floor_s: float | None
     status: str
     view: str
+    first_above: str = ""  # thresholds (THRESHOLDS) at which K is the run's first decision
 
 
 def counterfactual(
@@ -296,6 +302,11 @@ def _rows(
                 floor_s=floor,
                 status=status,
                 view=f"explog view {path}  # step {k}",
+                first_above=",".join(
+                    f"{thr:.0%}"
+                    for thr in THRESHOLDS
+                    if st.coverage >= thr and not any(p.coverage >= thr for p in log.steps[:k])
+                ),
             )
         )
     return rows
@@ -307,28 +318,66 @@ def _f(v: float | None, fmt: str = ".1f") -> str:
 
 def gap_shares(rows: Sequence[Row]) -> list[tuple[str, str, str, float, str]]:
     """(log, metric, threshold, share, basis): the share of the total that comes from
-    decisions at or above each coverage threshold. swap: of the summed decision costs;
-    takeover: the takeover from the first decision at the threshold over the takeover from
-    the first decision reported."""
+    decisions at or above each coverage threshold.
+
+    swap: of the summed decision costs of one run. takeover: of the gap between the run and
+    its partner, the run of the takeover metric with the same plan and seed among the parents
+    (docs/method.md section 9.6): (own time - branch time) / (own time - partner's time), for
+    the takeover from the first decision at or above the threshold; a threshold at which no
+    takeover was run (no such step among ``--steps``), or a run without a partner, gets no
+    row."""
     out = []
     by: dict[tuple[str, str], list[Row]] = {}
     for r in rows:
         if r.cost_s is not None:
             by.setdefault((r.log, r.metric), []).append(r)
+    partner = {(r.env, r.seed, r.own): r.parent_time_s for r in rows}
     for (log, m), rs in sorted(by.items()):
         rs.sort(key=lambda r: r.step)
         for thr in THRESHOLDS:
             if rs[0].mode == "swap":
                 total = sum(r.cost_s or 0.0 for r in rs)
                 part = sum(r.cost_s or 0.0 for r in rs if r.coverage >= thr)
-                basis = "summed swap costs"
-            else:
-                first = next((r for r in rs if r.coverage >= thr), None)
-                total = rs[0].cost_s or 0.0
-                part = (first.cost_s or 0.0) if first is not None else 0.0
-                basis = f"takeover from step {rs[0].step}"
-            share = part / total if total else float("nan")
-            out.append((log, m, f"{thr:.0%}", share, basis))
+                share = part / total if total else float("nan")
+                out.append((log, m, f"{thr:.0%}", share, "summed swap costs"))
+                continue
+            other = partner.get((rs[0].env, rs[0].seed, m))
+            label = f"{thr:.0%}"
+            first = next((r for r in rs if label in r.first_above.split(",")), None)
+            if other is None or first is None or first.cost_s is None:
+                continue
+            gap = first.parent_time_s - other
+            share = -first.cost_s / gap if gap else float("nan")
+            basis = f"gap {gap:+.1f} s to {m}'s run, takeover at step {first.step}"
+            out.append((log, m, label, share, basis))
+    return out
+
+
+def pooled_gap_shares(
+    rows: Sequence[Row],
+) -> list[tuple[str, str, str, str, int, float, float, float, float]]:
+    """(env, own, metric, threshold, n, own mean, partner mean, branch mean, share) over the
+    seeds whose run has a takeover at the threshold and a partner (gap_shares): the share of
+    the mean gap that the takeovers recover, (own mean - branch mean) / (own mean - partner
+    mean)."""
+    import statistics
+
+    partner = {(r.env, r.seed, r.own): r.parent_time_s for r in rows}
+    cells: dict[tuple[str, str, str, str], list[tuple[float, float, float]]] = {}
+    for r in rows:
+        if r.mode != "takeover" or r.branch_time_s is None:
+            continue
+        other = partner.get((r.env, r.seed, r.metric))
+        if other is None:
+            continue
+        for label in filter(None, r.first_above.split(",")):
+            key = (r.env, r.own, r.metric, label)
+            cells.setdefault(key, []).append((r.parent_time_s, other, r.branch_time_s))
+    out = []
+    for (env, own, m, label), v in sorted(cells.items()):
+        a, b, c = (statistics.fmean(x[i] for x in v) for i in range(3))
+        share = (a - c) / (a - b) if a != b else float("nan")
+        out.append((env, own, m, label, len(v), a, b, c, share))
     return out
 
 
@@ -408,6 +457,25 @@ def write_report(rows: Sequence[Row], out: Path, *, skipped: int, mode: str) -> 
     ]
     lines += ["", "## Share of the total from decisions above a coverage", ""]
     lines.append(shares.markdown())
+    pooled = pooled_gap_shares(rows)
+    if pooled:
+        lines += [
+            "",
+            "## Share of the gap between two methods, over seeds",
+            "",
+            "Each run's partner is the run of the takeover metric with the same plan and seed; "
+            "share = (own mean - takeover mean) / (own mean - partner mean): the part of the "
+            "mean gap that arises after the coverage (1: all of it, 0: none).",
+            "",
+            "| env | own | takeover by | from the first decision at | seeds | own mean (s) | "
+            "partner mean (s) | takeover mean (s) | share of the gap |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for env, own, m, label, n, a, b, c, share in pooled:
+            lines.append(
+                f"| {env} | {own} | {m} | {label} | {n} | {a:.1f} | {b:.1f} | {c:.1f} | "
+                f"{share:+.2f} |"
+            )
     lines += ["", "## Costliest decisions per run", ""]
     for log in sorted({r.log for r in rows}):
         rs = sorted(

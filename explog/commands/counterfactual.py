@@ -19,8 +19,9 @@ def counterfactual_command(
     steps: Annotated[
         str,
         typer.Option(
-            help="all (every decision with a goal), K,K,... or cov>=C (the first decision at "
-            "coverage C or more)."
+            help="all (every decision with a goal), or a comma-separated list of step indices K "
+            "and cov>=C terms (the first decision at coverage C or more), e.g. "
+            "cov>=0.9,cov>=0.95,cov>=0.99."
         ),
     ] = "all",
     methods: Annotated[str, typer.Option(help="Metrics to branch with, comma-separated.")] = (
