@@ -2,10 +2,11 @@
 and optionally the same stream live to a viewer.
 
 Uses its own ``rr.RecordingStream`` (never the global one). Application ``explog``; the
-recording id is ``PLAN_METHOD_sSEED`` and the recording name ``PLAN METHOD seed SEED`` (from the
-run's configuration), so two open recordings can be told apart and one run's recordings share
-an id. Timelines ``step`` (sequence) and ``sim_time`` (duration); no wall-clock timeline and no
-wall-clock properties. Entities::
+recording id is ``PLAN_METHOD_sSEED_RUNID8`` and the recording name ``PLAN METHOD seed SEED``
+(from the run's configuration; a branch adds what it is to both, :func:`recording_identity`),
+so two open recordings can be told apart and one run's recordings share an id. Timelines
+``step`` (sequence) and ``sim_time`` (duration); no wall-clock timeline and no wall-clock
+properties. Entities::
 
     world/map                  GridMap, uint8 RViz map colours (0-100 occupancy %, 255 unknown)
     world/prediction/mean      GridMap RGBA on the bounding box of the predicted cells: their
@@ -244,9 +245,33 @@ class Live:
 
 
 def recording_identity(start: RunStart) -> tuple[str, str]:
-    """(recording id, recording name) of a run: plan, method and seed."""
+    """(recording id, recording name) of a run: plan, method and seed; a branch (explog
+    branch) says what it is in both; the id ends with the run id's first 4 bytes (the
+    configuration's hash, recorder.provenance.run_id), so that runs with other settings, or a
+    branch beside a run of the same settings, do not merge in a viewer where they are opened
+    together, while the recordings of one run (its .rrd, a replay, the live stream) share it."""
+    from recorder.provenance import run_id
+
     plan, method, seed = start.plan_name, start.method, start.seed
-    return f"{plan}_{method}_s{seed}", f"{plan} {method} seed {seed}"
+    rid, name = f"{plan}_{method}_s{seed}", f"{plan} {method} seed {seed}"
+    p = start.provenance
+    if "branch.at_step" in p:
+        k, parent = p["branch.at_step"], p.get("branch.parent_method", "?")
+        try:
+            metric = str(json.loads(p.get("branch.config", "{}")).get("method", method))
+        except ValueError:
+            metric = method
+        if p.get("branch.replicate"):
+            r = p["branch.replicate"]
+            rid += f"_k{k}_rep{r}"
+            name += f" (reseeded at decision {k}, replicate {r})"
+        elif p.get("branch.mode") == "swap":
+            rid += f"_k{k}_swap_{metric}"
+            name += f" (decision {k} by {metric})"
+        else:
+            rid += f"_from_{parent}_k{k}"
+            name += f" ({parent} until decision {k})"
+    return f"{rid}_{run_id(start).hex()[:8]}", name
 
 
 def _file_batcher() -> rr.ChunkBatcherConfig:

@@ -4,6 +4,7 @@ prediction in colour, unit-bearing plot names; and the same data when rebuilt.""
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -51,9 +52,37 @@ def test_recording_is_named_after_plan_method_and_seed(pi_m_run_dir: Path) -> No
     start = RunStart.of(
         config, plan_json="{}", geometry=GridGeometry(0.0, 0.0, 0.1, 4, 4), metrics=("PI_m",)
     )
-    assert recording_identity(start) == ("env1_PI_m_s3", "env1 PI_m seed 3")
+    from recorder.provenance import run_id
+
+    rid, name = recording_identity(start)
+    assert (rid, name) == (f"env1_PI_m_s3_{run_id(start).hex()[:8]}", "env1 PI_m seed 3")
+    # other settings: another recording id, the same name
+    other = RunStart.of(
+        RunConfig(env_path="a/env1.json", method="PI_m", seed=3, score_all=True).to_dict(),
+        plan_json="{}",
+        geometry=GridGeometry(0.0, 0.0, 0.1, 4, 4),
+        metrics=("PI_m",),
+    )
+    assert recording_identity(other)[0] != rid and recording_identity(other)[1] == name
+    # a branch says what it is
+    takeover = dataclasses.replace(
+        start, provenance={"branch.at_step": "17", "branch.parent_method": "I_n"}
+    )
+    assert recording_identity(takeover) == (
+        f"env1_PI_m_s3_from_I_n_k17_{run_id(start).hex()[:8]}",
+        "env1 PI_m seed 3 (I_n until decision 17)",
+    )
+    swap = dataclasses.replace(
+        start,
+        provenance={
+            "branch.at_step": "5",
+            "branch.mode": "swap",
+            "branch.config": '{"method": "I_n"}',
+        },
+    )
+    assert recording_identity(swap)[1] == "env1 PI_m seed 3 (decision 5 by I_n)"
     stats = _rerun("rrd", "stats", str(pi_m_run_dir / "run.rrd"))
-    assert '"explog", "two_rooms_PI_m_s0"' in stats.stdout
+    assert '"explog", "two_rooms_PI_m_s0_' in stats.stdout
 
 
 def test_robot_is_a_transform_with_footprint_camera_and_beams(listed: str) -> None:
