@@ -5,7 +5,11 @@
 RUNS: the study's folder (parents/ENV/METHOD/seedS/run.mcap); REPORTS: the rendered reports
 (takeover/ENV/counterfactual.csv, swap/ENV/OWN/counterfactual.csv, report.sh). A swap or
 takeover "exceeds its floor" when |cost| is more than twice the floor (the reseeded
-replicates' std; with one replicate, its difference's magnitude)."""
+replicates' std; with one replicate, its difference's magnitude). SE: the standard error of
+the mean cost over a band's decisions (sample std / sqrt(n)), which treats the decisions as
+independent (they are not: decisions of one run share its state), so it is only a guide. The
+takeover table's "time left" is the mean time from the takeover decision to the end: the
+parent's own method, and the metric that took over, from the same state."""
 
 from __future__ import annotations
 
@@ -16,6 +20,9 @@ from pathlib import Path
 import polars as pl
 
 from recorder import read_log
+
+# read as numbers even where a column is empty (a report without replicates has no floors)
+_NUMBERS = {c: pl.Float64 for c in ("cost_s", "cost_95_s", "floor_s")}
 
 
 def parents(runs: Path) -> str:
@@ -52,15 +59,15 @@ def swaps(reports: Path) -> str:
     lines = [
         "| env | parent | swapped to | coverage at the decision | decisions | "
         "skipped (same choice) | cost < 0 | cost > 0 | beyond 2 x floor | summed cost (s) | "
-        "median cost (s) | median floor (s) | range (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "mean cost (SE) (s) | median cost (s) | median floor (s) | range (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for env in ("env2", "env4"):
         for own in ("I_n", "PI_m"):
             f = reports / "swap" / env / own / "counterfactual.csv"
             if not f.is_file():
                 continue
-            d = pl.read_csv(f)
+            d = pl.read_csv(f, schema_overrides=_NUMBERS)
             for label, part in (
                 ("< 90%", d.filter(pl.col("coverage") < 0.90)),
                 ("90-95%", d.filter((pl.col("coverage") >= 0.90) & (pl.col("coverage") < 0.95))),
@@ -79,6 +86,7 @@ def swaps(reports: Path) -> str:
                     f"{c.filter(pl.col('cost_s') < 0).height} | "
                     f"{c.filter(pl.col('cost_s') > 0).height} | "
                     f"{beyond} of {fl.height} | {c['cost_s'].sum():+.1f} | "
+                    f"{c['cost_s'].mean():+.1f} ({c['cost_s'].std() / c.height**0.5:.1f}) | "
                     f"{c['cost_s'].median():+.1f} | "
                     f"{fl['floor_s'].median() if fl.height else float('nan'):.1f} | "
                     f"{c['cost_s'].min():+.1f} to {c['cost_s'].max():+.1f} |"
@@ -90,15 +98,16 @@ def takeovers(reports: Path) -> str:
     """Per environment, direction and coverage: the pooled share of the gap, from the report's
     own table (explog counterfactual, 'over seeds'), and the floors."""
     lines = [
-        "| env | parent | taken over by | from the first decision at | seeds | mean cost (s) | "
-        "median floor (s) | costs beyond 2 x floor |",
-        "|---|---|---|---|---|---|---|---|",
+        "| env | parent | taken over by | from the first decision at | seeds | "
+        "time at the decision (s) | time left, own method (s) | time left, taken over (s) | "
+        "mean cost (s) | median floor (s) | costs beyond 2 x floor |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for env in ("env2", "env4"):
         f = reports / "takeover" / env / "counterfactual.csv"
         if not f.is_file():
             continue
-        d = pl.read_csv(f, schema_overrides={"first_above": pl.String})
+        d = pl.read_csv(f, schema_overrides={**_NUMBERS, "first_above": pl.String})
         for own in ("PI_m", "I_n"):
             for thr in ("90%", "95%", "99%"):
                 part = d.filter(
@@ -109,8 +118,11 @@ def takeovers(reports: Path) -> str:
                     continue
                 fl = part.drop_nulls("floor_s")
                 beyond = fl.filter(pl.col("cost_s").abs() > 2 * pl.col("floor_s")).height
+                at = part["sim_time_s"].mean()
                 lines.append(
                     f"| {env} | {own} | {part['metric'][0]} | {thr} | {part.height} | "
+                    f"{at:.1f} | {part['parent_time_s'].mean() - at:.1f} | "
+                    f"{part['branch_time_s'].mean() - at:.1f} | "
                     f"{part['cost_s'].mean():+.1f} | {fl['floor_s'].median():.1f} | "
                     f"{beyond} of {fl.height} |"
                 )
