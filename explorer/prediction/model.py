@@ -17,6 +17,7 @@ exact. Dropout sits only in the decoder, so the encoder is deterministic in eval
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -24,6 +25,16 @@ import torch
 from torch import nn
 
 from explorer.errors import InputError
+
+ONEDNN_ISA = "AVX2"
+"""The instruction set torch's CPU convolutions (oneDNN) are capped at. oneDNN picks its
+kernels by the CPU: its AVX-512 kernels sum in another order than the AVX2 ones, so the same
+weights and input give outputs that differ in the 7th digit between an AVX2 and an AVX-512
+machine, and a network run's log would reproduce bit for bit only on its own kind of CPU.
+oneDNN reads the cap at its first primitive, so setting it here, before any model exists, is in
+time (also when torch was imported earlier). An ``ONEDNN_MAX_CPU_ISA`` already set in the
+environment is kept. docs/method.md section 9."""
+os.environ.setdefault("ONEDNN_MAX_CPU_ISA", ONEDNN_ISA)
 
 
 @dataclass(frozen=True)
