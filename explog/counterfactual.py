@@ -429,6 +429,20 @@ def _tables(rows: Sequence[Row], mode: str) -> tuple[Any, Any]:
     return main, shares
 
 
+def decisions_that_mattered(
+    rows: Sequence[Row], log: str, n: int = 3
+) -> tuple[list[Row], list[Row]]:
+    """Of one parent log's branches: the ``n`` largest positive costs (the metric's choice
+    would have lengthened the run) and the ``n`` largest savings (negative costs), each
+    largest first."""
+    costed = [r for r in rows if r.log == log and r.cost_s is not None]
+    costliest = sorted(
+        (r for r in costed if (r.cost_s or 0.0) > 0), key=lambda r: -(r.cost_s or 0.0)
+    )
+    savings = sorted((r for r in costed if (r.cost_s or 0.0) < 0), key=lambda r: r.cost_s or 0.0)
+    return costliest[:n], savings[:n]
+
+
 def write_report(rows: Sequence[Row], out: Path, *, skipped: int, mode: str) -> None:
     """``counterfactual.md``, ``.csv`` and ``.tex`` (and ``counterfactual_shares.tex``), the
     regret figure as ``regret.png``, ``.svg`` and ``.pdf``; every file written atomically."""
@@ -476,16 +490,23 @@ def write_report(rows: Sequence[Row], out: Path, *, skipped: int, mode: str) -> 
                 f"| {env} | {own} | {m} | {label} | {n} | {a:.1f} | {b:.1f} | {c:.1f} | "
                 f"{share:+.2f} |"
             )
-    lines += ["", "## Costliest decisions per run", ""]
+    lines += [
+        "",
+        "## The decisions that mattered most, per run",
+        "",
+        "Costliest: the metric's choice would have cost that much (the run's own decision was "
+        "worth it); largest savings: the metric's choice would have saved that much (the run's "
+        "own decision lost it). Each beside its floor.",
+        "",
+    ]
     for log in sorted({r.log for r in rows}):
-        rs = sorted(
-            (r for r in rows if r.log == log and r.cost_s is not None),
-            key=lambda r: -(r.cost_s or 0.0),
-        )[:3]
-        for r in rs:
-            lines.append(
-                f"- {r.metric} at step {r.step} ({r.coverage:.1%}): {r.cost_s:+.1f} s; `{r.view}`"
-            )
+        costliest, savings = decisions_that_mattered(rows, log)
+        for label, rs in (("costliest", costliest), ("largest saving", savings)):
+            for r in rs:
+                lines.append(
+                    f"- {label}: {r.metric} at step {r.step} ({r.coverage:.1%}): "
+                    f"{r.cost_s:+.1f} s (floor {_f(r.floor_s)} s); `{r.view}`"
+                )
     write_atomic(out / "counterfactual.md", "\n".join(lines) + "\n")
     write_atomic(out / "counterfactual.tex", main.latex())
     write_atomic(out / "counterfactual_shares.tex", shares.latex())

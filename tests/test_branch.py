@@ -298,6 +298,7 @@ def test_counterfactual_report_and_resume(closets: Path, tmp_path: Path) -> None
     ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert "\\begin{tabular}" in (out / "counterfactual.tex").read_text()
+    assert "## The decisions that mattered most, per run" in (out / "counterfactual.md").read_text()
     markers = sorted(out.rglob("DONE.json"))
     assert len(markers) == 2  # the swap branch and one replicate
     before = [m.stat().st_mtime_ns for m in markers]

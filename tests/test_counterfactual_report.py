@@ -6,7 +6,13 @@ from __future__ import annotations
 
 import pytest
 
-from explog.counterfactual import Row, gap_shares, parse_steps, pooled_gap_shares
+from explog.counterfactual import (
+    Row,
+    decisions_that_mattered,
+    gap_shares,
+    parse_steps,
+    pooled_gap_shares,
+)
 from explorer.errors import InputError
 
 
@@ -62,3 +68,14 @@ def test_a_step_that_is_not_the_first_at_a_coverage_gives_no_share() -> None:
     ]
     assert [s for s in gap_shares(rows) if s[0] == "PI_m/seed0"] == []
     assert [p for p in pooled_gap_shares(rows) if p[1] == "PI_m"] == []
+
+
+def test_the_report_names_the_costliest_decisions_and_the_largest_savings() -> None:
+    rows = [
+        _row(0, "PI_m", "I_n", k, 0.1 * k, 200.0, 200.0 + d)
+        for k, d in enumerate([5.0, -30.0, 0.0, 12.0, -2.0, 40.0, -8.0, 1.0])
+    ] + [_row(0, "PI_m", "I_n", 9, 0.95, 200.0, None)]  # a branch without a cost
+    costliest, savings = decisions_that_mattered(rows, "PI_m/seed0")
+    assert [r.step for r in costliest] == [5, 3, 0]  # +40, +12, +5
+    assert [r.step for r in savings] == [1, 6, 4]  # -30, -8, -2
+    assert decisions_that_mattered(rows, "I_n/seed0") == ([], [])
