@@ -294,6 +294,12 @@ class PlannerConfig:
     re-decides every replan_period_s of simulated time while driving."""
     replan_period_s: float = 3.0
     """Simulated seconds between re-decisions while driving (replanning = periodic only)."""
+    stop_frontier_m: float = 0.0
+    """Stopping rule (docs/method.md 4.6): when > 0, the run ends (finished, termination
+    ``frontier_size``) at the first decision whose frontier groups, measured as explore_lite
+    measures a frontier (cells x resolution), total less than this many metres (and are not
+    none). 0, the default and the contract's rule, ends only when no frontier is left. It is
+    checked at decisions only and does not filter which frontiers are chosen."""
 
     def __post_init__(self) -> None:
         _positive(
@@ -341,6 +347,10 @@ class PlannerConfig:
                 f"PlannerConfig.fsmi_half_window must be >= 0, got {self.fsmi_half_window!r}"
             )
         _positive(self, "replan_period_s")
+        if not self.stop_frontier_m >= 0:
+            raise InputError(
+                f"PlannerConfig.stop_frontier_m must be >= 0, got {self.stop_frontier_m!r}"
+            )
         _choices(self)  # replanning is one of the policies
         if self.replan_when_shrunk:
             if self.replanning not in ("at_goal", "when_shrunk"):
@@ -524,9 +534,9 @@ class RunConfig:
         ``replan_when_shrunk = true``; ``replanning`` and a policy's own fields
         (REPLANNING_POLICIES) appear only for the policies added after (periodic).
         ``prediction.source``, ``prediction.model`` and ``prediction.mc_dropout_blocks`` are
-        left out at their defaults (``network``, ``cpu``, 5) for the same reason, and so is
-        ``sensor.log_all_scans`` (``false``); :meth:`from_dict` restores the defaults where
-        they are missing.
+        left out at their defaults (``network``, ``cpu``, 5) for the same reason, and so are
+        ``sensor.log_all_scans`` (``false``) and ``planner.stop_frontier_m`` (0);
+        :meth:`from_dict` restores the defaults where they are missing.
         """
         out = dataclasses.asdict(self)
         planner = out["planner"]
@@ -546,6 +556,8 @@ class RunConfig:
             del out["prediction"]["model"]
         if out["prediction"].get("mc_dropout_blocks") == DECODER_BLOCKS:
             del out["prediction"]["mc_dropout_blocks"]
+        if planner["stop_frontier_m"] == 0.0:
+            del planner["stop_frontier_m"]
         return out
 
     @staticmethod

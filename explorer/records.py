@@ -402,6 +402,8 @@ class Termination(StrEnum):
     """planner.time_cap_s reached: capped."""
     SIGNAL = "signal"
     """Stopped from outside: interrupted."""
+    FRONTIER_SIZE = "frontier_size"
+    """The frontiers left total less than planner.stop_frontier_m: finished."""
 
 
 @dataclass(frozen=True)

@@ -204,6 +204,14 @@ def rollout(
         pending = None
         config = config_at(step)
         pc = config.planner
+        below = frontier_size_stop(planned.frontiers, config)
+        if below is not None:
+            status, termination = RunStatus.FINISHED, Termination.FRONTIER_SIZE
+            detail = (
+                f"{planned.frontiers.count} frontier(s) left total {below:.2f} m, below "
+                f"planner.stop_frontier_m = {pc.stop_frontier_m:g} m"
+            )
+            break
         record = _step_record(env, step, planned, previous_end)
         if snapshot is not None:
             record = replace(record, snapshot=snapshot)
@@ -305,6 +313,26 @@ def _frontiers(
         min_cells=config.planner.min_frontier_cells,
         excluded=excluded,
     )
+
+
+def frontier_length_m(frontiers: FrontierSet, resolution_m: float) -> float:
+    """The total size of a decision's frontier groups as explore_lite measures a frontier:
+    cells x resolution (docs/method.md 4.6)."""
+    return float(frontiers.cells_ij.shape[0]) * resolution_m
+
+
+def frontier_size_stop(frontiers: FrontierSet, config: RunConfig) -> float | None:
+    """The stopping rule of ``planner.stop_frontier_m`` (docs/method.md 4.6): the frontiers'
+    total size in metres when the rule ends the run at this decision, else None.
+
+    It fires only while some frontier is left (none left is the contract's own ending) and only
+    when the rule is on (> 0), so that a run without it is unchanged, and a run with it is the
+    same run cut before the first decision where it fires."""
+    threshold = config.planner.stop_frontier_m
+    if threshold <= 0 or not frontiers.count:
+        return None
+    length = frontier_length_m(frontiers, config.mapping.resolution_m)
+    return length if length < threshold else None
 
 
 def _why_no_goal(

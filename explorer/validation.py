@@ -59,6 +59,7 @@ BOUNDS: dict[str, tuple[float, str]] = {
     "planner.wide_sight_targets": (4096, ""),
     "planner.relaxed_clearance_m": (10.0, ""),
     "planner.relaxed_cost_factor": (1_000_000.0, ""),
+    "planner.stop_frontier_m": (1_000_000.0, "metres of frontier"),
     "prediction.n_samples": (1000, "MC-dropout passes per frontier"),
 }
 """Largest accepted value of each bounded field (dotted name) and why it is bounded."""

@@ -176,7 +176,12 @@ MESSAGES: tuple[tuple[str, str, tuple[tuple[str, str, int, str], ...]], ...] = (
             ("double", "coverage", 3, ""),
             ("int64", "decision_steps", 4, ""),
             ("double", "path_length_m", 5, ""),
-            ("string", "termination", 6, "complete, no_viewpoint, given_up, time_cap, signal"),
+            (
+                "string",
+                "termination",
+                6,
+                "complete, no_viewpoint, given_up, time_cap, signal, frontier_size",
+            ),
             ("string", "termination_detail", 7, "one line"),
             ("int64", "frontiers_left", 8, ""),
             ("int64", "frontier_cells_left", 9, ""),
