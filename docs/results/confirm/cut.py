@@ -1,0 +1,89 @@
+"""The confirmatory study's reading of the frontier-size stopping rule off logs written without
+it (docs/method.md 4.6): a run with ``planner.stop_frontier_m = L`` is the run without it cut
+before the first decision whose logged frontiers total less than L metres (and are not none).
+
+Used by ``pilot.py`` (which checks the equivalence on real logs, message by message) and by
+``analyse.py`` (which reads the study's stop-rule arm from the no-frontier-left runs).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from recorder import topics
+from recorder.compare import LogMessage, log_messages
+from recorder.schema import Step
+
+
+@dataclass(frozen=True)
+class Cut:
+    """Where the rule ends a run: decision ``step`` (not written by a run with the rule), at
+    ``time_s`` simulated seconds and ``coverage``; ``fired`` False when it never fires (the run
+    is then unchanged, ending as it did)."""
+
+    fired: bool
+    step: int
+    time_s: float
+    coverage: float
+    frontier_m: float
+
+
+def frontier_m(step: Any, resolution_m: float) -> float:
+    """A decision's frontier groups, total size in metres (cells x resolution, explore_lite)."""
+    return float(step.frontiers.cells_ij.shape[0]) * resolution_m
+
+
+def cut_of(log: Any, threshold_m: float) -> Cut:
+    """The rule's ending of ``log`` (a :class:`recorder.LogData` of a finished or capped run)."""
+    resolution = float(log.start.config["mapping"]["resolution_m"])
+    for s in log.steps:
+        length = frontier_m(s, resolution)
+        if s.frontiers.count and length < threshold_m:
+            return Cut(True, s.step, s.sim_time_s, s.coverage, length)
+    summary = log.summary
+    return Cut(
+        False,
+        len(log.steps),
+        summary.exploration_time_s,
+        summary.coverage,
+        math.nan,
+    )
+
+
+def _normalised(m: LogMessage) -> bytes:
+    """A message's bytes without the step's run id (the configuration, hence the id, differs)."""
+    data = m.data
+    if m.topic == topics.STEP:
+        msg = Step()
+        msg.ParseFromString(data)
+        msg.ClearField("run_id")
+        data = msg.SerializeToString(deterministic=True)
+    head = f"{m.topic}\0{m.step}\0{m.log_time_ns}\0".encode()
+    return head + data
+
+
+def _body(path: Path) -> Iterator[LogMessage]:
+    return (m for m in log_messages(path) if m.topic != topics.STATUS)
+
+
+def digests(with_rule: Path, without_rule: Path) -> tuple[str, str, int, LogMessage | None]:
+    """sha256 of the run with the rule (every message but the status) and of the run without
+    it cut to as many messages, the count, and the first message after the cut (None if the
+    log ends there)."""
+    a, b = hashlib.sha256(), hashlib.sha256()
+    n = 0
+    for m in _body(with_rule):
+        a.update(_normalised(m))
+        n += 1
+    rest = _body(without_rule)
+    for _ in range(n):
+        m = next(rest, None)
+        if m is None:
+            break
+        b.update(_normalised(m))
+    return a.hexdigest(), b.hexdigest(), n, next(rest, None)
