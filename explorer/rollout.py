@@ -138,6 +138,7 @@ def rollout(
     pc = config.planner
     status, termination, detail = RunStatus.FINISHED, Termination.COMPLETE, ""
     left = FrontierSet.empty()
+    last_logged = FrontierSet.empty()  # the frontiers of the last step record written
     ended_on_step = False
     step = 0
     end_game = EndGameTracker()
@@ -216,6 +217,7 @@ def rollout(
         if snapshot is not None:
             record = replace(record, snapshot=snapshot)
         yield record
+        last_logged = planned.frontiers
         frontiers, decision = planned.frontiers, planned.decision
         goal = decision.goal
         if goal is None:
@@ -255,7 +257,10 @@ def rollout(
                     break
         previous_end, pending = ended, pursuit.replacement
         step += 1
-    if not ended_on_step and status is not RunStatus.INTERRUPTED:
+    if status is RunStatus.INTERRUPTED:
+        # Not recomputed (a stop stays prompt): the last logged state, as a reader sees it.
+        left = last_logged
+    elif not ended_on_step:
         left = _frontiers(env, config, excluded=None)
     # Once, at the end (not in the loop): casting from every pose near an unobserved free cell
     # costs up to seconds; an interrupted run skips it, so that a stop stays prompt.

@@ -112,6 +112,7 @@ class RunWriter:
         self._coverage = 0.0
         self._path_length_m = 0.0
         self._last_xy: tuple[float, float] | None = None
+        self._frontiers_left = (0, 0)  # (groups, cells) of the last step record
 
     def write(self, record: Record) -> None:
         """Write one record. RunStart must come first and RunSummary last."""
@@ -140,6 +141,7 @@ class RunWriter:
             raise ValueError(f"step {step.step} follows step {self._last_step}")
         self._last_step = step.step
         self._steps += 1
+        self._frontiers_left = (step.frontiers.count, int(step.frontiers.cells_ij.shape[0]))
         self._seen(step.sim_time_s, step.coverage, step.pose)
         t0 = perf_counter()
         self._mcap.step(step)
@@ -220,6 +222,8 @@ class RunWriter:
                 decision_steps=self._steps,
                 path_length_m=self._path_length_m,  # from the poses seen, scan to scan
                 wall_time_s=perf_counter() - self._t0,
+                frontiers_left=self._frontiers_left[0],  # the last logged step's
+                frontier_cells_left=self._frontiers_left[1],
             )
             self._summary = interrupted
             mcap_ok = attempt(lambda: self._mcap.summary(interrupted))

@@ -68,13 +68,16 @@ def _normalised(m: LogMessage) -> bytes:
 
 
 def _body(path: Path) -> Iterator[LogMessage]:
-    return (m for m in log_messages(path) if m.topic != topics.STATUS)
+    """Every message but the status (the summary differs by design) and the wall-clock timing
+    channel (not deterministic)."""
+    skip = {topics.STATUS, *topics.NONDETERMINISTIC}
+    return (m for m in log_messages(path) if m.topic not in skip)
 
 
 def digests(with_rule: Path, without_rule: Path) -> tuple[str, str, int, LogMessage | None]:
-    """sha256 of the run with the rule (every message but the status) and of the run without
-    it cut to as many messages, the count, and the first message after the cut (None if the
-    log ends there)."""
+    """sha256 of the run with the rule (every message but the status and timing) and of the
+    run without it cut to as many messages, the count, and the first message after the cut
+    (None if the log ends there)."""
     a, b = hashlib.sha256(), hashlib.sha256()
     n = 0
     for m in _body(with_rule):
