@@ -10,8 +10,73 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import typer
+from typer.core import TyperCommand
 
 from explorer.errors import InputError
+
+
+class LateOptionsCommand(TyperCommand):
+    """A command whose options are parsed after click (``explog run``'s and the configuration
+    flags of ``explog branch``, by tyro): shell completion offers them all the same.
+    Subclasses set :attr:`late_options`."""
+
+    @staticmethod
+    def late_options() -> list[str]:
+        return []
+
+    def shell_complete(self, ctx: Any, incomplete: str) -> list[Any]:
+        items = list(super().shell_complete(ctx, incomplete))
+        if incomplete.startswith("-"):
+            try:
+                from typer._click.shell_completion import CompletionItem
+            except ImportError:  # pragma: no cover (older typer)
+                from click.shell_completion import CompletionItem  # type: ignore[assignment]
+            seen = {item.value for item in items}
+            items += [
+                CompletionItem(o)
+                for o in self.late_options()
+                if o.startswith(incomplete) and o not in seen
+            ]
+        return items
+
+
+class RunOptionsCommand(LateOptionsCommand):
+    """``explog run``: every option is late."""
+
+    @staticmethod
+    def late_options() -> list[str]:
+        from explog.runargs import run_option_names
+
+        return run_option_names()
+
+
+class ConfigOptionsCommand(LateOptionsCommand):
+    """A command that also takes every configuration flag (``explog branch``)."""
+
+    @staticmethod
+    def late_options() -> list[str]:
+        from explog.overrides import config_flags
+
+        return config_flags()
+
+
+GLOBAL_FLAGS = frozenset({"-q", "--quiet", "-v", "--verbose"})
+"""The root options that may also come after the subcommand (``explog info -v LOG``)."""
+
+
+def hoist_global_flags(argv: list[str], commands: set[str]) -> list[str]:
+    """``argv`` with the root's ``-q``/``-v`` moved in front of the subcommand, where a user
+    put them after it (as git and cargo accept). Tokens after ``--`` stay where they are."""
+    at = next((k for k, t in enumerate(argv) if t in commands), None)
+    if at is None:
+        return argv
+    head, tail, moved = argv[:at], list[str](), list[str]()
+    for k, token in enumerate(argv[at:], start=at):
+        if token == "--":
+            tail += argv[k:]
+            break
+        (moved if token in GLOBAL_FLAGS else tail).append(token)
+    return head + moved + tail
 
 
 class _App(typer.Typer):
@@ -31,14 +96,39 @@ class _App(typer.Typer):
             from click.exceptions import ClickException  # type: ignore[assignment]
 
         kwargs["standalone_mode"] = False
+        if not args and "args" not in kwargs:
+            names = {c.name for c in self.registered_commands if c.name}
+            names |= {g.name for g in self.registered_groups if g.name}
+            kwargs["args"] = hoist_global_flags(sys.argv[1:], names)
         try:
             with signals.signals_raise():
                 code = super().__call__(*args, **kwargs)
+                sys.stdout.flush()  # here, where a closed pipe is caught, not at exit
+        except (BrokenPipeError, ClosedPipe):
+            code = _closed_pipe()
         except BaseException as exc:
             code = _exit_code(exc, ClickException)
         if signals.exit_code() is not None:
             code = signals.exit_code()
         sys.exit(code if isinstance(code, int) else 0)
+
+
+class ClosedPipe(Exception):
+    """stdout's reader went away. Not an OSError, which click would turn into exit code 1."""
+
+
+def _closed_pipe() -> int:
+    """The reader of stdout went away (``explog info LOG | head -1``): end quietly, as the
+    shell's tools do (128 + SIGPIPE), with stdout pointed at /dev/null so that the
+    interpreter's last flush cannot complain."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return 128 + int(signal.SIGPIPE)
 
 
 def _exit_code(exc: BaseException, usage: type) -> int:
@@ -153,6 +243,8 @@ def handles_input_errors(func: F) -> F:
             return func(*args, **kwargs)
         except InputError as exc:
             raise fail(str(exc)) from None
+        except BrokenPipeError:
+            raise ClosedPipe from None  # the reader of stdout went away: _App ends quietly
         except FileNotFoundError as exc:
             raise fail(f"file not found: {exc.filename or exc}") from None
         except OSError as exc:

@@ -54,6 +54,12 @@ def _negations() -> dict[str, str]:
     return out
 
 
+def config_flags() -> list[str]:
+    """Every option spelling of a configuration field (dotted, negated booleans, aliases),
+    sorted: what shell completion offers for ``explog run`` and ``explog branch``."""
+    return sorted({*_by_flag(), *_negations(), *ALIASES})
+
+
 def field_name(spelling: str) -> str:
     """The dotted field a user's spelling names, or an InputError.
 

@@ -48,6 +48,7 @@ class RunProgress:
         self._coverage = 0.0
         self._status = ""
         self._width = 0
+        self._written: tuple[object, ...] | None = None  # the state of the last plain line
 
     def line(self) -> str:
         """The current progress as one line of text (no newline)."""
@@ -82,9 +83,19 @@ class RunProgress:
             self._draw()
             self._last_out = now
         elif not self._terminal and now - self._last_out >= self._every_s:
-            self._stream.write(self.line() + "\n")
-            self._stream.flush()
+            self._plain()
             self._last_out = now
+
+    def _state(self) -> tuple[object, ...]:
+        return (self._steps, self._sim_s, self._coverage, self._status)
+
+    def _plain(self) -> None:
+        """One plain line (off a terminal), unless it would repeat the last one's state."""
+        if self._state() == self._written:
+            return
+        self._written = self._state()
+        self._stream.write(self.line() + "\n")
+        self._stream.flush()
 
     def _draw(self) -> None:
         text = self.line()
@@ -99,5 +110,5 @@ class RunProgress:
             self._draw()
             self._stream.write("\n")
         else:
-            self._stream.write(self.line() + "\n")
+            self._plain()
         self._stream.flush()

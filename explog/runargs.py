@@ -129,6 +129,13 @@ def _own_options() -> tuple[dict[str, bool], set[str]]:
     return options, required
 
 
+def run_option_names() -> list[str]:
+    """Every option of ``explog run`` (its own and the configuration's), for completion."""
+    from explog.overrides import config_flags
+
+    return sorted({*_own_options()[0], *config_flags(), *HELP})
+
+
 def _check_own(rest: list[str], prog: str) -> None:
     """Every token left after the configuration's options is one of RunArgs' own."""
     options, required = _own_options()

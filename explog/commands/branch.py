@@ -8,12 +8,13 @@ from typing import Annotated
 
 import typer
 
-from explog.app import app, handles_input_errors
+from explog.app import ConfigOptionsCommand, app, handles_input_errors
 from explorer.errors import InputError
 
 
 @app.command(
     "branch",
+    cls=ConfigOptionsCommand,
     context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
 )
 @handles_input_errors

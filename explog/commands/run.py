@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from explog.app import app, handles_input_errors
+from explog.app import RunOptionsCommand, app, handles_input_errors
 from explorer.errors import InputError
 
 if TYPE_CHECKING:
@@ -19,6 +19,7 @@ if TYPE_CHECKING:
 
 @app.command(
     "run",
+    cls=RunOptionsCommand,
     context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
     add_help_option=False,
 )
