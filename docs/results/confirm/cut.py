@@ -17,7 +17,7 @@ from typing import Any
 
 from recorder import topics
 from recorder.compare import LogMessage, log_messages
-from recorder.schema import Step
+from recorder.schema import Step, message_class
 
 
 @dataclass(frozen=True)
@@ -56,10 +56,11 @@ def cut_of(log: Any, threshold_m: float) -> Cut:
 
 
 def _normalised(m: LogMessage) -> bytes:
-    """A message's bytes without the step's run id (the configuration, hence the id, differs)."""
+    """A message's bytes without the run id that steps and snapshots carry (the
+    configuration, hence the id, differs)."""
     data = m.data
-    if m.topic == topics.STEP:
-        msg = Step()
+    if m.topic in (topics.STEP, topics.SNAPSHOT):
+        msg = Step() if m.topic == topics.STEP else message_class("Snapshot")()
         msg.ParseFromString(data)
         msg.ClearField("run_id")
         data = msg.SerializeToString(deterministic=True)
