@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -141,7 +142,12 @@ def preview_env_file(
     return out
 
 
-def import_grid(
+def import_grid(source: Path, out: Path, **options: Any) -> GridPlan:
+    """Normalise a grid into a map_server pair at ``out`` (:func:`import_grid_report`)."""
+    return import_grid_report(source, out, **options)[0]
+
+
+def import_grid_report(
     source: Path,
     out: Path,
     *,
@@ -156,9 +162,11 @@ def import_grid(
     topic: str = "/map",
     at: str = "last",
     overwrite: bool = False,
-) -> GridPlan:
+) -> tuple[GridPlan, str]:
     """Normalise a grid (YAML map, PGM/PNG image, ``.npy``, or a ROS 2 bag's OccupancyGrid on
-    ``topic`` at ``at``) into a map_server pair at ``out``."""
+    ``topic`` at ``at``) into a map_server pair at ``out``; also the line saying how much it
+    kept (:func:`kept_line`). Refused when it keeps no room for the robot or under
+    :data:`MIN_KEPT_SHARE` of the free-looking cells."""
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists; pass --overwrite to replace it")
     if close_gaps_m is not None and not outside_border:
@@ -172,6 +180,7 @@ def import_grid(
         at=at,
     )
     occ = np.asarray(plan.occupied, bool)
+    free_looking = int(np.count_nonzero(~occ))
     if outside_border:
         occ = outside_from_border(occ, resolution_m=plan.resolution_m, close_gaps_m=close_gaps_m)
     if sliver_width_m is not None:
@@ -189,6 +198,14 @@ def import_grid(
             src_grid = GridGeometry(plan.origin_m[0], plan.origin_m[1], plan.resolution_m, h, w)
             start_ij = src_grid.world_to_cell(*start_xy_m)
         occ = keep_component(occ, start_ij)
+    _check_kept(
+        plan.occupied,
+        occ,
+        free_looking,
+        resolution_m=plan.resolution_m,
+        outside_border=outside_border,
+        close_gaps_m=close_gaps_m,
+    )
     result = make_grid_plan(
         occ,
         resolution_m=plan.resolution_m,
@@ -197,7 +214,86 @@ def import_grid(
         source=str(source),
     )
     write_ros_map(result, out)
-    return result
+    return result, kept_line(occ, free_looking, plan.resolution_m)
+
+
+MIN_KEPT_SHARE = 0.1
+"""An import that keeps less of the source's free-looking cells than this is refused."""
+GAP_WIDTHS_M = (0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
+"""The --close-gaps-m widths tried for a suggestion, smallest first."""
+
+
+def _robot_room_m() -> float:
+    from explorer.config import RobotConfig
+
+    robot = RobotConfig()
+    return robot.radius_m + robot.start_clearance_m
+
+
+def has_room(occupied: np.ndarray, resolution_m: float) -> bool:
+    """Some free cell lies at least the default robot radius + start clearance from every
+    occupied cell (and the grid's edge): a run can start there."""
+    from scipy import ndimage
+
+    free = np.pad(~np.asarray(occupied, bool), 1, constant_values=False)
+    if not free.any():
+        return False
+    return bool(ndimage.distance_transform_edt(free).max() * resolution_m >= _robot_room_m())
+
+
+def kept_line(occupied: np.ndarray, free_looking: int, resolution_m: float) -> str:
+    """``A m2 free, P% of the source's B m2 of free-looking cells``."""
+    cell = resolution_m**2
+    kept = int(np.count_nonzero(~np.asarray(occupied, bool)))
+    share = kept / free_looking if free_looking else 0.0
+    return (
+        f"{kept * cell:.1f} m2 free, {100 * share:.0f}% of the source's "
+        f"{free_looking * cell:.1f} m2 of free-looking cells"
+    )
+
+
+def _check_kept(
+    source_occupied: np.ndarray,
+    occupied: np.ndarray,
+    free_looking: int,
+    *,
+    resolution_m: float,
+    outside_border: bool,
+    close_gaps_m: float | None,
+) -> None:
+    """Refuse an import that leaves no room for the robot or keeps under
+    :data:`MIN_KEPT_SHARE` of the free-looking cells, naming what to change."""
+    kept = int(np.count_nonzero(~occupied))
+    room = has_room(occupied, resolution_m)
+    if room and free_looking and kept >= MIN_KEPT_SHARE * free_looking:
+        return
+    what = kept_line(occupied, free_looking, resolution_m)
+    why = (
+        f"no point has room for the robot (radius + start clearance {_robot_room_m():g} m)"
+        if not room
+        else f"under {100 * MIN_KEPT_SHARE:.0f}% of the free-looking cells kept"
+    )
+    fix = "drop --drop-slivers-m, --keep-largest or --start, or check the grid's values"
+    if outside_border:
+        suggestion: tuple[float, str] | None = None
+        src = np.asarray(source_occupied, bool)
+        for width in GAP_WIDTHS_M:
+            if close_gaps_m is not None and width <= close_gaps_m:
+                continue
+            try:
+                trial = outside_from_border(src, resolution_m=resolution_m, close_gaps_m=width)
+            except InputError:
+                continue
+            n = int(np.count_nonzero(~trial))
+            if n >= MIN_KEPT_SHARE * free_looking and has_room(trial, resolution_m):
+                suggestion = (width, kept_line(trial, free_looking, resolution_m).split(",")[0])
+                break
+        fix = "the flood fill from the border leaked in through outline openings; pass " + (
+            f"--close-gaps-m {suggestion[0]:g} (keeps {suggestion[1]})"
+            if suggestion is not None
+            else "a larger --close-gaps-m (none up to 3 m sealed it)"
+        )
+    raise InputError(f"import would leave {what}: {why}; {fix}")
 
 
 def _load_source(

@@ -191,14 +191,14 @@ def test_import_png_and_npy(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="resolution"):
         import_grid(GRIDS / "two_rooms.png", tmp_path / "x.yaml")
     # Keeping one component around a start point drops the others.
-    two = np.ones((10, 20), bool)
-    two[2:8, 2:8] = False
-    two[2:8, 12:18] = False
+    two = np.ones((14, 26), bool)
+    two[2:12, 2:12] = False  # two 1 m rooms: room for the robot in each
+    two[2:12, 14:24] = False
     np.save(tmp_path / "two.npy", np.where(two[::-1], 0, 254))
     kept = import_grid(
-        tmp_path / "two.npy", tmp_path / "one.yaml", resolution_m=0.1, start_xy_m=(1.5, 0.5)
+        tmp_path / "two.npy", tmp_path / "one.yaml", resolution_m=0.1, start_xy_m=(1.9, 0.7)
     )
-    assert kept.area_m2 == pytest.approx(0.36)
+    assert kept.area_m2 == pytest.approx(1.0)
 
 
 def test_slivers_are_dropped() -> None:

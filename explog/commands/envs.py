@@ -136,9 +136,9 @@ def import_cmd(
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
 ) -> None:
     """Normalise an occupancy grid into a ROS map_server pair that `explog run --env` takes."""
-    from explog.envfiles import import_grid
+    from explog.envfiles import import_grid_report
 
-    plan = import_grid(
+    plan, kept = import_grid_report(
         source,
         out,
         resolution_m=resolution_m,
@@ -156,5 +156,5 @@ def import_cmd(
     h, w = plan.occupied.shape
     print(
         f"wrote {out} and {out.with_suffix('.pgm').name}: {w} x {h} cells at "
-        f"{plan.resolution_m} m, {plan.area_m2:.1f} m2 free, sha256 {plan.sha256[:12]}"
+        f"{plan.resolution_m} m, {kept}, sha256 {plan.sha256[:12]}"
     )
