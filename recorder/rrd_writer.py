@@ -154,15 +154,93 @@ def _u8(rgb: np.ndarray) -> np.ndarray:
 
 
 def plot_views(units: tuple[str, ...], method: str) -> list[tuple[str, str]]:
-    """(title, entity) of every time-series plot; each title names the unit of its values."""
-    unit = metric_unit(method) if method else "1"
+    """(title, entity) of every time-series plot: short titles (the series names in each
+    plot's legend carry the units)."""
     return [
-        ("Coverage (fraction of free cells)", "/coverage"),
-        *((f"Metric values at the goal ({u})", f"/metrics/{_slug(u)}") for u in units),
-        (f"Goal information, utility ({unit})", "/planner/goal"),
-        ("Path cost to the goal (m)", "/planner/path_cost"),
-        ("Frontiers and viewpoints (count)", "/planner/counts"),
+        ("Coverage", "/coverage"),
+        *((f"Values [{u}]", f"/metrics/{_slug(u)}") for u in units),
+        ("Goal", "/planner/goal"),
+        ("Path cost", "/planner/path_cost"),
+        ("Counts", "/planner/counts"),
     ]
+
+
+LEGEND_W, LEGEND_H = 256, 14
+"""A colour bar's size in legend pixels; its labels sit below it."""
+
+
+@dataclass(frozen=True)
+class Legend:
+    """One colour scale's legend: its bar (H, W, 3) uint8 and labels at x positions under it."""
+
+    entity: str
+    title: str
+    bar: np.ndarray
+    ticks: tuple[tuple[float, str], ...]
+
+
+def _bar_of(colors_at: np.ndarray) -> np.ndarray:
+    """(LEGEND_H, LEGEND_W, 3): the colours ``colors_at`` (W, 3) repeated down."""
+    return np.ascontiguousarray(np.repeat(colors_at[None, :, :3], LEGEND_H, axis=0))
+
+
+def legends() -> tuple[Legend, ...]:
+    """The legend of every colour scale in the recording: the map (RViz's colours of the
+    occupancy percentage, unknown cells grey-green), the prediction's mean and variance
+    (:data:`recorder.display.OCCUPANCY_SCALE`, :data:`recorder.display.VARIANCE_SCALE`), and
+    the viewpoints' metric values (normalised to each decision's own range; the range's ends
+    are logged with each step)."""
+    from recorder.display import VARIANCE_FLOOR, VARIANCE_TOP, _ramp_u8, variance_scale
+
+    t = np.linspace(0.0, 1.0, LEGEND_W)
+    w = float(LEGEND_W - 1)
+    occ = np.rint(100 * t[: LEGEND_W - 32] / t[LEGEND_W - 33]).astype(np.int64)
+    map_bar = np.vstack([_map_rgba(occ[None, :])[0], np.repeat(_UNKNOWN_RGBA[None], 32, axis=0)])
+    decades = [VARIANCE_FLOOR, 1e-3, 1e-2, 1e-1, VARIANCE_TOP]
+    return (
+        Legend(
+            "legend/map",
+            "Map: occupancy %",
+            _bar_of(map_bar),
+            ((0.0, "0 free"), (0.45 * w, "50"), (0.85 * w, "100 wall"), (w - 10, "unknown")),
+        ),
+        Legend(
+            "legend/prediction",
+            f"Prediction: {OCCUPANCY_SCALE}",
+            _bar_of(_ramp_u8(t)),
+            ((0.0, "0 free"), (0.5 * w, "0.5"), (w, "1 occupied")),
+        ),
+        Legend(
+            "legend/variance",
+            f"Variance (MC dropout): {VARIANCE_SCALE}",
+            _bar_of(_ramp_u8(t)),
+            tuple((float(variance_scale(np.array([v]))[0]) * w, f"{v:g}") for v in decades),
+        ),
+        Legend(
+            "legend/values",
+            "Viewpoint arrows: metric value, this decision's range",
+            _bar_of(_ramp_u8(t)),
+            ((0.0, "min"), (w, "max")),
+        ),
+    )
+
+
+def _legend_view(name: str, origins: tuple[str, ...]) -> rrb.Spatial2DView:
+    """A strip showing the colour bars of ``origins`` one above the other."""
+    rows = len(origins)
+    return rrb.Spatial2DView(
+        name=name,
+        origin="/legend",
+        contents=[f"+ /{o}/**" for o in origins],
+        visual_bounds=rrb.VisualBounds2D(
+            x_range=[-24.0, LEGEND_W + 60.0], y_range=[-4.0, rows * _LEGEND_PITCH]
+        ),
+        background=[255, 255, 255],
+    )
+
+
+_LEGEND_PITCH = 44.0
+"""Vertical distance between two stacked legends, in legend pixels."""
 
 
 def blueprint(
@@ -172,10 +250,12 @@ def blueprint(
     *,
     active_tab: int | None = None,
 ) -> rrb.Blueprint:
-    """The layout the viewer opens on: top-down Map / Prediction / Variance tabs on the left;
-    coverage, the metric values at the goal (one plot per unit), the goal's information and
-    path cost, frontier counts and the decision log on the right. ``active_tab`` (0-2) picks
-    the tab the viewer opens on (the docs' screenshots)."""
+    """The layout the viewer opens on: top-down Map / Prediction / Variance tabs on the left,
+    each with the legend of its colours below it; coverage, the metric values at the goal (one
+    plot per unit), the goal's information and path cost, frontier counts and the decision log
+    on the right. The blueprint and selection panels start collapsed, so that every tab fits a
+    1400 px window. ``active_tab`` (0-2) picks the tab the viewer opens on (the docs'
+    screenshots)."""
     width_m, height_m = geometry.extent_m
     cx, cy = geometry.origin_x_m + width_m / 2, geometry.origin_y_m + height_m / 2
     eye = rrb.EyeControls3D(
@@ -186,47 +266,55 @@ def blueprint(
     )
     scene = ["+ /world/frontiers", "+ /world/robot/**", "+ /world/goal", "+ /world/plan"]
     plots = [rrb.TimeSeriesView(name=n, origin=o) for n, o in plot_views(units, method)]
+
+    def tab(name: str, contents: list[str], legend: tuple[str, ...]) -> rrb.Vertical:
+        return rrb.Vertical(
+            rrb.Spatial3DView(name=name, origin="/world", contents=contents, eye_controls=eye),
+            _legend_view(f"{name} legend", legend),
+            row_shares=[7, 1.2 * len(legend)],
+            name=name,
+        )
+
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Tabs(
-                rrb.Spatial3DView(
-                    name="Map",
-                    origin="/world",
-                    contents=["+ /world/**", "- /world/prediction/**"],
-                    eye_controls=eye,
+                tab(
+                    "Map",
+                    ["+ /world/**", "- /world/prediction/**"],
+                    ("legend/map", "legend/values"),
                 ),
-                rrb.Spatial3DView(
-                    name=f"Prediction ({OCCUPANCY_SCALE})",
-                    origin="/world",
-                    contents=[
+                tab(
+                    "Prediction",
+                    [
                         "+ /world/map",
                         "+ /world/prediction/mean",
                         "+ /world/prediction/areas",
                         *scene,
                     ],
-                    eye_controls=eye,
+                    ("legend/prediction",),
                 ),
-                rrb.Spatial3DView(
-                    name=f"Variance (MC dropout, {VARIANCE_SCALE})",
-                    origin="/world",
-                    contents=[
+                tab(
+                    "Variance",
+                    [
                         "+ /world/map",
                         "+ /world/prediction/variance",
                         "+ /world/prediction/areas",
                         *scene,
                     ],
-                    eye_controls=eye,
+                    ("legend/variance",),
                 ),
                 active_tab=active_tab,
             ),
             rrb.Vertical(
-                rrb.Tabs(*plots),
+                rrb.Grid(*plots, grid_columns=2),
                 rrb.TextLogView(name="Decisions", origin="/log"),
                 row_shares=[3, 2],
             ),
             column_shares=[3, 2],
         ),
-        collapse_panels=False,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="expanded"),
     )
 
 
@@ -319,6 +407,7 @@ class RrdSink:
         self._metric_units: dict[str, list[str]] = {}
         self._last_xy: tuple[float, float] | None = None
         self._segments = 0
+        self._beams_shown = False  # a decision's beams are on screen (sim_time)
         self._pending: list[tuple[int, int, float, float, float, float, bool]] = []
         # Beams of the buffered scans (sensor.log_all_scans): log time, segments, colours.
         self._pending_beams: list[tuple[int, np.ndarray, np.ndarray]] = []
@@ -418,6 +507,7 @@ class RrdSink:
         rec.log("planner/goal", rr.SeriesLines(names=goal_names), static=True)
         rec.log("planner/path_cost", rr.SeriesLines(names="path cost (m)"), static=True)
         rec.log("planner/counts", rr.SeriesLines(names=["frontiers", "viewpoints"]), static=True)
+        self._log_legends(rec)
         try:
             verts = np.asarray(json.loads(start.plan_json)["verts"], dtype=np.float64)
             loop = np.vstack([verts, verts[:1]])
@@ -425,6 +515,35 @@ class RrdSink:
             rec.log("world/plan", rr.LineStrips3D([strip], colors=[[90, 90, 90]]), static=True)
         except (ValueError, KeyError, TypeError, IndexError):
             pass  # a plan without a readable outer polygon is simply not drawn
+
+    def _log_legends(self, rec: rr.RecordingStream) -> None:
+        """Every colour bar, static; the metric values' range labels follow each step."""
+        for legend in legends():
+            top = _LEGEND_PITCH if legend.entity == "legend/values" else 0.0
+            rec.log(legend.entity, rr.Transform3D(translation=[0.0, top, 0.0]), static=True)
+            rec.log(f"{legend.entity}/bar", rr.Image(legend.bar), static=True)
+            self._legend_labels(rec, legend, legend.ticks, static=True)
+
+    @staticmethod
+    def _legend_labels(
+        rec: rr.RecordingStream,
+        legend: Legend,
+        ticks: tuple[tuple[float, str], ...],
+        *,
+        static: bool = False,
+    ) -> None:
+        xy = [[0.0, -6.0]] + [[x, LEGEND_H + 8.0] for x, _ in ticks]
+        rec.log(
+            f"{legend.entity}/labels",
+            rr.Points2D(
+                xy,
+                labels=[legend.title, *(text for _, text in ticks)],
+                radii=[0.5],
+                colors=[[0, 0, 0]],
+                show_labels=True,
+            ),
+            static=static,
+        )
 
     def _buffer_pose(
         self, step: int, sim_time_s: float, pose: Pose2D, coverage: float, *, decision: bool
@@ -505,6 +624,14 @@ class RrdSink:
 
     def scan(self, scan: ScanRecord) -> None:
         self._buffer_pose(scan.step, scan.sim_time_s, scan.pose, scan.coverage, decision=False)
+        if scan.ranges_m is None and self._beams_shown:
+            # The decision's beams start at the decision's pose: once the robot has moved on
+            # (its next scan), they go, on sim_time (the step timeline keeps them).
+            self._beams_shown = False
+            rec = self._stream
+            rec.reset_time()
+            rec.set_time("sim_time", duration=np.timedelta64(time_ns(scan.sim_time_s), "ns"))
+            rec.log("world/scan", rr.Clear(recursive=False))
         if scan.ranges_m is not None:  # sensor.log_all_scans
             assert self._start is not None
             strips, colors = _beam_strips(scan.pose, scan.ranges_m, self._start)
@@ -565,6 +692,18 @@ class RrdSink:
         )
         xy = np.asarray(vps.xy_m, dtype=np.float64).reshape(-1, 2)
         origins = np.column_stack([xy, np.full(len(xy), 0.02)])
+        finite = np.asarray(values, np.float64)[np.isfinite(values)]
+        if metric is not None and finite.size:
+            unit = start.units.get(metric, "1")
+            values_legend = legends()[-1]
+            self._legend_labels(
+                rec,
+                values_legend,
+                (
+                    (0.0, f"{finite.min():.3g} {unit}"),
+                    (float(LEGEND_W - 1), f"{finite.max():.3g} {unit} ({metric})"),
+                ),
+            )
         vectors = np.column_stack([0.3 * np.cos(yaw), 0.3 * np.sin(yaw), np.zeros(len(yaw))])
         rec.log(
             "world/viewpoints",
@@ -601,6 +740,7 @@ class RrdSink:
         assert self._rec is not None
         strips, colors = _beam_strips(pose, ranges_m, start)
         self._stream.log("world/scan", rr.LineStrips3D(strips, colors=colors))
+        self._beams_shown = True
 
     def _prediction(self, step: StepRecord, geometry: GridGeometry) -> None:
         """The prediction (docs/method.md section 6) where it differs from the map: predicted

@@ -9,10 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from recorder import replay_to_rrd
-from recorder.rrd_writer import plot_views, recording_identity
+from recorder.rrd_writer import LEGEND_H, LEGEND_W, legends, plot_views, recording_identity
 
 RERUN = str(Path(sys.executable).parent / "rerun")
 
@@ -122,14 +123,34 @@ def test_robot_on_the_step_timeline_stands_at_the_decisions(
     assert sum(rows) == len(log.scans) + 2 * len(log.steps)
 
 
-def test_plot_names_carry_units(listed: str) -> None:
+def test_plot_titles_are_short_and_name_their_unit_where_it_varies(listed: str) -> None:
+    """Titles fit a tab or grid cell (the series names in each plot's legend carry the
+    units); the metric plots, one per unit, say theirs."""
     views = plot_views(("nats", "cells"), "PI_m")
     titles = [t for t, _ in views]
-    assert all(t.endswith(")") for t in titles)  # every plot says its unit
-    assert "Metric values at the goal (nats)" in titles and "Path cost to the goal (m)" in titles
+    assert all(len(t) <= 16 for t in titles)
+    assert "Values [nats]" in titles and "Values [cells]" in titles
     for _, entity in views[:2]:
         assert entity == "/coverage" or entity == "/metrics/nats"
         assert _columns(listed, entity)  # the plots show entities the run logged
+
+
+def test_every_colour_scale_has_its_legend(listed: str) -> None:
+    """A colour bar (image) and its labels for the map, the prediction's mean and variance and
+    the viewpoints' values; the values' range labels are logged with the steps."""
+    found = {lg.entity for lg in legends()}
+    assert found == {"legend/map", "legend/prediction", "legend/variance", "legend/values"}
+    for lg in legends():
+        assert lg.bar.shape == (LEGEND_H, LEGEND_W, 3) and lg.bar.dtype == np.uint8
+        assert len({tuple(c) for c in lg.bar[0]}) > 8  # a ramp, not one colour
+        assert lg.title and all(0 <= x <= LEGEND_W for x, _ in lg.ticks)
+        assert "Image:buffer" in _columns(listed, f"/{lg.entity}/bar")
+        assert "Points2D:labels" in _columns(listed, f"/{lg.entity}/labels")
+
+
+def test_decision_beams_are_cleared_once_the_robot_moves_on(listed: str) -> None:
+    """Between decisions no beam fan hangs at the last decision's pose (sim_time)."""
+    assert "Clear:is_recursive" in _columns(listed, "/world/scan")
 
 
 def test_run_recording_equals_its_replay_and_compare_passes(
