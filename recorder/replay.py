@@ -10,8 +10,11 @@ from recorder.reader import LogData, read_log
 from recorder.writer import dispatch
 
 
-def replay_to_rrd(log_path: Path, rrd_path: Path, *, overwrite: bool = False) -> LogData:
-    """Write ``rrd_path`` from ``log_path`` (via ``rrd_path.partial``, renamed when complete)."""
+def replay_to_rrd(
+    log_path: Path, rrd_path: Path, *, overwrite: bool = False, active_tab: int | None = None
+) -> LogData:
+    """Write ``rrd_path`` from ``log_path`` (via ``rrd_path.partial``, renamed when complete);
+    ``active_tab`` (0-2) is the tab the viewer opens on."""
     rrd_path = Path(rrd_path)
     if rrd_path.suffix != ".rrd":
         raise InputError(f"recording name {rrd_path} must end in .rrd")
@@ -22,7 +25,7 @@ def replay_to_rrd(log_path: Path, rrd_path: Path, *, overwrite: bool = False) ->
 
     rrd_path.parent.mkdir(parents=True, exist_ok=True)
     partial = rrd_path.with_name(rrd_path.name + ".partial")
-    sink = RrdSink(partial)
+    sink = RrdSink(partial, active_tab=active_tab)
     try:
         for record in log.records():
             dispatch(sink, record)

@@ -179,6 +179,10 @@ class Legend:
     ticks: tuple[tuple[float, str], ...]
 
 
+def _markdown(text: str) -> rr.TextDocument:
+    return rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN)
+
+
 def _bar_of(colors_at: np.ndarray) -> np.ndarray:
     """(LEGEND_H, LEGEND_W, 3): the colours ``colors_at`` (W, 3) repeated down."""
     return np.ascontiguousarray(np.repeat(colors_at[None, :, :3], LEGEND_H, axis=0))
@@ -194,15 +198,18 @@ def legends() -> tuple[Legend, ...]:
 
     t = np.linspace(0.0, 1.0, LEGEND_W)
     w = float(LEGEND_W - 1)
-    occ = np.rint(100 * t[: LEGEND_W - 32] / t[LEGEND_W - 33]).astype(np.int64)
-    map_bar = np.vstack([_map_rgba(occ[None, :])[0], np.repeat(_UNKNOWN_RGBA[None], 32, axis=0)])
-    decades = [VARIANCE_FLOOR, 1e-3, 1e-2, 1e-1, VARIANCE_TOP]
+    # The map's bar: occupancy 0-100 % over 200 px, a white gap, then the unknown swatch.
+    occ = np.rint(np.linspace(0.0, 100.0, 200)).astype(np.int64)
+    white = np.full((16, 4), 255, np.uint8)
+    unknown = np.repeat(_UNKNOWN_RGBA[None], LEGEND_W - 216, axis=0)
+    map_bar = np.vstack([_map_rgba(occ[None, :])[0], white, unknown])
+    decades = [VARIANCE_FLOOR, 1e-3, 1e-2, VARIANCE_TOP]
     return (
         Legend(
             "legend/map",
             "Map: occupancy %",
             _bar_of(map_bar),
-            ((0.0, "0 free"), (0.45 * w, "50"), (0.85 * w, "100 wall"), (w - 10, "unknown")),
+            ((0.0, "0 free"), (100.0, "50"), (190.0, "100 wall"), (242.0, "unknown (swatch)")),
         ),
         Legend(
             "legend/prediction",
@@ -218,29 +225,26 @@ def legends() -> tuple[Legend, ...]:
         ),
         Legend(
             "legend/values",
-            "Viewpoint arrows: metric value, this decision's range",
+            "Viewpoint arrows: metric value (this decision's range)",
             _bar_of(_ramp_u8(t)),
             ((0.0, "min"), (w, "max")),
         ),
     )
 
 
-def _legend_view(name: str, origins: tuple[str, ...]) -> rrb.Spatial2DView:
-    """A strip showing the colour bars of ``origins`` one above the other."""
-    rows = len(origins)
-    return rrb.Spatial2DView(
-        name=name,
-        origin="/legend",
-        contents=[f"+ /{o}/**" for o in origins],
-        visual_bounds=rrb.VisualBounds2D(
-            x_range=[-24.0, LEGEND_W + 60.0], y_range=[-4.0, rows * _LEGEND_PITCH]
-        ),
-        background=[255, 255, 255],
+def legend_text(legend: Legend, ticks: tuple[tuple[float, str], ...] | None = None) -> str:
+    """The legend's Markdown: its title, then the bar's ticks from left to right."""
+    marks = " \u00b7 ".join(text for _, text in (legend.ticks if ticks is None else ticks))
+    return f"**{legend.title}**  \nbar, left to right: {marks}"
+
+
+def _legend_row(entity: str) -> rrb.Horizontal:
+    """One legend: its colour bar beside its text (no title bars: a legend is small)."""
+    return rrb.Horizontal(
+        rrb.Spatial2DView(origin=f"/{entity}/bar", titlebar=False, background=[255, 255, 255]),
+        rrb.TextDocumentView(origin=f"/{entity}/text", titlebar=False),
+        column_shares=[1, 2],
     )
-
-
-_LEGEND_PITCH = 44.0
-"""Vertical distance between two stacked legends, in legend pixels."""
 
 
 def blueprint(
@@ -270,8 +274,8 @@ def blueprint(
     def tab(name: str, contents: list[str], legend: tuple[str, ...]) -> rrb.Vertical:
         return rrb.Vertical(
             rrb.Spatial3DView(name=name, origin="/world", contents=contents, eye_controls=eye),
-            _legend_view(f"{name} legend", legend),
-            row_shares=[7, 1.2 * len(legend)],
+            *(_legend_row(e) for e in legend),
+            row_shares=[7, *([1] * len(legend))],
             name=name,
         )
 
@@ -395,11 +399,17 @@ class RrdSink:
     run's configuration); ``recording_name`` overrides the derived name."""
 
     def __init__(
-        self, path: Path | None, *, recording_name: str | None = None, live: Live | None = None
+        self,
+        path: Path | None,
+        *,
+        recording_name: str | None = None,
+        live: Live | None = None,
+        active_tab: int | None = None,
     ) -> None:
         if path is None and live is None:
             raise ValueError("RrdSink needs a file path, a live viewer, or both")
         self._path = path
+        self._active_tab = active_tab  # the tab the viewer opens on (None: the first)
         self._name = recording_name
         self._live = live
         self._rec: rr.RecordingStream | None = None
@@ -453,7 +463,9 @@ class RrdSink:
         self._start = start
         for name in start.metrics:
             self._metric_units.setdefault(start.units[name], []).append(name)
-        layout = blueprint(start.geometry, tuple(self._metric_units), start.method)
+        layout = blueprint(
+            start.geometry, tuple(self._metric_units), start.method, active_tab=self._active_tab
+        )
         rec = self._rec = self._open(start, layout)
         rec.send_blueprint(layout)
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -517,33 +529,12 @@ class RrdSink:
             pass  # a plan without a readable outer polygon is simply not drawn
 
     def _log_legends(self, rec: rr.RecordingStream) -> None:
-        """Every colour bar, static; the metric values' range labels follow each step."""
+        """Every colour bar and its text, static; the metric values' text (its range) is
+        logged with each step instead (static data would hide it)."""
         for legend in legends():
-            top = _LEGEND_PITCH if legend.entity == "legend/values" else 0.0
-            rec.log(legend.entity, rr.Transform3D(translation=[0.0, top, 0.0]), static=True)
             rec.log(f"{legend.entity}/bar", rr.Image(legend.bar), static=True)
-            self._legend_labels(rec, legend, legend.ticks, static=True)
-
-    @staticmethod
-    def _legend_labels(
-        rec: rr.RecordingStream,
-        legend: Legend,
-        ticks: tuple[tuple[float, str], ...],
-        *,
-        static: bool = False,
-    ) -> None:
-        xy = [[0.0, -6.0]] + [[x, LEGEND_H + 8.0] for x, _ in ticks]
-        rec.log(
-            f"{legend.entity}/labels",
-            rr.Points2D(
-                xy,
-                labels=[legend.title, *(text for _, text in ticks)],
-                radii=[0.5],
-                colors=[[0, 0, 0]],
-                show_labels=True,
-            ),
-            static=static,
-        )
+            if legend.entity != "legend/values":
+                rec.log(f"{legend.entity}/text", _markdown(legend_text(legend)), static=True)
 
     def _buffer_pose(
         self, step: int, sim_time_s: float, pose: Pose2D, coverage: float, *, decision: bool
@@ -695,15 +686,11 @@ class RrdSink:
         finite = np.asarray(values, np.float64)[np.isfinite(values)]
         if metric is not None and finite.size:
             unit = start.units.get(metric, "1")
-            values_legend = legends()[-1]
-            self._legend_labels(
-                rec,
-                values_legend,
-                (
-                    (0.0, f"{finite.min():.3g} {unit}"),
-                    (float(LEGEND_W - 1), f"{finite.max():.3g} {unit} ({metric})"),
-                ),
+            ticks = (
+                (0.0, f"{finite.min():.3g} {unit}"),
+                (float(LEGEND_W - 1), f"{finite.max():.3g} {unit} ({metric})"),
             )
+            rec.log("legend/values/text", _markdown(legend_text(legends()[-1], ticks)))
         vectors = np.column_stack([0.3 * np.cos(yaw), 0.3 * np.sin(yaw), np.zeros(len(yaw))])
         rec.log(
             "world/viewpoints",
