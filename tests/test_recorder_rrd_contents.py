@@ -145,7 +145,7 @@ def test_every_colour_scale_has_its_legend(listed: str) -> None:
         assert len({tuple(c) for c in lg.bar[0]}) > 8  # a ramp, not one colour
         assert lg.title and all(0 <= x <= LEGEND_W for x, _ in lg.ticks)
         assert "Image:buffer" in _columns(listed, f"/{lg.entity}/bar")
-        assert "Points2D:labels" in _columns(listed, f"/{lg.entity}/labels")
+        assert "TextDocument:text" in _columns(listed, f"/{lg.entity}/text")
 
 
 def test_decision_beams_are_cleared_once_the_robot_moves_on(listed: str) -> None:
