@@ -188,8 +188,10 @@ def run_experiment(
     inline. ``live`` also streams the recording to a Rerun viewer (then the writer runs
     inline). ``plan`` (the plan embedded in the log of ``--from``) is explored instead of
     loading ``config.env_path``. ``snapshots``: each decision's state snapshot goes into the
-    log (:mod:`explorer.snapshot`; ``explog branch`` restores it). A run that fails before
-    writing anything leaves no folder behind.
+    log (:mod:`explorer.snapshot`; ``explog branch`` restores it). A run that fails (an
+    exception other than an interrupt) leaves nothing under its final names, and an older
+    run there (``overwrite``) untouched; one that fails before writing anything leaves no
+    folder behind (docs/method.md section 9.4).
     """
     from explog.signals import stop_on_signals
     from recorder.writer import missing_folders, remove_empty
@@ -234,6 +236,7 @@ def _explore(  # type: ignore[no-untyped-def]
     summary: RunSummary | None = None
     logging_s = 0.0
     bar = _progress(config, progress)
+    keep = False  # a run that fails leaves nothing under its final names
     try:
         for record in rollout(
             config,
@@ -251,11 +254,15 @@ def _explore(  # type: ignore[no-untyped-def]
                 bar.update(record)
             if isinstance(record, RunSummary):
                 summary = record
+        keep = True
+    except KeyboardInterrupt:  # a second SIGINT/SIGTERM: the log is closed as interrupted
+        keep = True
+        raise
     finally:
         stop.hard_stop = False  # a further signal must not cut the close in half
         if bar is not None:
             bar.close()
-        writer.close()
+        writer.close(keep=keep)
     if summary is None:
         raise RuntimeError("the rollout ended without its summary")
     return RunResult(summary, writer.mcap_path, writer.rrd_path if rrd else None, logging_s)

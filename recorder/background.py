@@ -44,7 +44,13 @@ from typing import IO, Any
 
 from explorer.errors import InputError
 from explorer.records import Record, RunStart, ScanRecord, StepRecord
-from recorder.writer import RunWriter, missing_folders, partial_path, prepare_output
+from recorder.writer import (
+    DISCARD,
+    RunWriter,
+    missing_folders,
+    partial_path,
+    prepare_output,
+)
 
 # Room in the pipe for a few steps (a step is ~50-100 KB), so a burst never waits on the child.
 PIPE_BYTES = 1 << 20
@@ -263,17 +269,19 @@ class BackgroundRunWriter:
 
     # -- closing ---------------------------------------------------------------------------
 
-    def close(self) -> None:
-        """Finish the log (interrupted status if no RunSummary came) and wait for the child."""
+    def close(self, *, keep: bool = True) -> None:
+        """Finish the log (interrupted status if no RunSummary came) and wait for the child;
+        ``keep=False`` (the run failed): the child removes its partial files instead
+        (:meth:`recorder.writer.RunWriter.close`)."""
         if self._closed:
             return
         self._closed = True
-        if self._inline is None and self._scans:
+        if self._inline is None and self._scans and keep:
             self._send(list[Record](self._scans))
             self._scans = []
         if self._inline is None:
             try:
-                pickle.dump(None, self._stdin)
+                pickle.dump(None if keep else DISCARD, self._stdin)
                 self._stdin.close()
             except OSError:
                 self._take_over(None)
@@ -295,6 +303,6 @@ class BackgroundRunWriter:
                 return
             self._take_over(reply)
         assert self._inline is not None
-        self._inline.close()
+        self._inline.close(keep=keep)
         self._stdout.close()
         self.mcap_s, self.rrd_s = self._inline.mcap_s, self._inline.rrd_s

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from recorder.writer import RunWriter, remove_empty
+from recorder.writer import DISCARD, RunWriter, remove_empty
 
 
 def _serve(args: list[str]) -> int:
@@ -45,6 +45,7 @@ def _serve(args: list[str]) -> int:
         return 1
     say({"ready": True})
     started = False
+    keep = True
     try:
         index = 0
         while True:
@@ -52,7 +53,8 @@ def _serve(args: list[str]) -> int:
                 batch = pickle.load(source)
             except (EOFError, pickle.UnpicklingError, OSError):
                 break  # the parent died (maybe mid-batch): close what we have (interrupted)
-            if batch is None:
+            if batch is None or batch == DISCARD:
+                keep = batch is None  # DISCARD: the run failed, leave nothing
                 break
             for record in batch:
                 writer.write(record)
@@ -62,7 +64,7 @@ def _serve(args: list[str]) -> int:
             writer.flush()
             say({"ack": index})
             index += 1
-        writer.close()
+        writer.close(keep=keep)
         if not started:  # the parent died before the run began: leave no empty folder
             remove_empty(created)
         reply = {"ok": True, "mcap_s": writer.mcap_s, "rrd_s": writer.rrd_s}

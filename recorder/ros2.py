@@ -26,7 +26,6 @@ topic              type                               when
 from __future__ import annotations
 
 import math
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -308,26 +307,27 @@ class _Msgs:
 def export_ros2_bag(log_path: Path, out: Path, *, overwrite: bool = False) -> BagSummary:
     """Write the log at ``log_path`` as a ROS 2 bag folder ``out`` (see the module docstring).
 
-    The bag is written under a temporary name beside ``out`` and renamed when complete, so a
-    failure leaves nothing under ``out``.
+    The bag is built in a hidden sibling of ``out`` and renamed into place when complete
+    (:class:`recorder.outputs.StagedFolder`): a failure leaves nothing under ``out``, and
+    ``overwrite`` replaces an existing bag only if it holds nothing but a bag's own files
+    (:func:`bag_files`), only once the new one is complete.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from recorder import codec
+    from recorder.outputs import StagedFolder, check_out, check_replaceable
     from recorder.reader import read_log
 
-    out = Path(out)
-    if out.exists() and not overwrite:
-        raise InputError(f"{out} already exists; pass --overwrite to replace it")
+    out = check_out(out, inputs=[log_path])
+    check_replaceable(out, bag_files(out), overwrite=overwrite)  # refuse before any work
     log = read_log(log_path)
     start = log.start
     geometry = start.geometry
-    work = out.with_name(f".{out.name}.partial")
-    shutil.rmtree(work, ignore_errors=True)
-    work.mkdir(parents=True)
     ts = _typestore()
     m = _Msgs(ts)
     counts: dict[str, int] = dict.fromkeys(MSG, 0)
+    stage = StagedFolder(out, owned=bag_files(out), overwrite=overwrite, inputs=[log_path])
+    work = stage.folder  # the bag is written to work / out.name, stage.path
     try:
         writer = Writer(work / out.name, version=8, storage_plugin=StoragePlugin.MCAP)
         writer.open()
@@ -378,12 +378,16 @@ def export_ros2_bag(log_path: Path, out: Path, *, overwrite: bool = False) -> Ba
                 put("/viewpoints", ns, m.viewpoints(step, start.method, start.n_yaws, ns))
         finally:
             writer.close()
-        if out.exists():
-            shutil.rmtree(out)
-        (work / out.name).rename(out)
+        stage.commit()
     finally:
-        shutil.rmtree(work, ignore_errors=True)
+        stage.discard()
     return BagSummary(out, counts)
+
+
+def bag_files(out: Path) -> frozenset[str]:
+    """The files :func:`export_ros2_bag` writes into the bag folder ``out``: what
+    ``--overwrite`` may replace there (anything else in it refuses the overwrite)."""
+    return frozenset({"metadata.yaml", f"{Path(out).name}.mcap"})
 
 
 @dataclass(frozen=True, eq=False)

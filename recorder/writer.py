@@ -12,12 +12,16 @@ Usage (the composition root)::
 While the run is in progress the files are ``NAME.mcap.partial`` and ``NAME.rrd.partial``.
 ``close()`` always writes a status record: the run's RunSummary if one was written, else an
 ``interrupted`` status built from the last step and scan seen; then fsyncs and renames both
-files to their final names. A hard kill leaves the ``.partial`` files, which ``read_log``
-still reads (every step up to the last flush, ``truncated=True``).
+files to their final names, atomically replacing an older run's (``overwrite``), which stays
+whole until then. ``close(keep=False)`` (a run that failed) removes the ``.partial`` files
+instead: nothing under a final name, the older run untouched (docs/method.md section 9.4). A
+hard kill leaves the ``.partial`` files, which ``read_log`` still reads (every step up to the
+last flush, ``truncated=True``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -41,6 +45,9 @@ if TYPE_CHECKING:
     from recorder.rrd_writer import Live
 
 PARTIAL = ".partial"
+DISCARD = "discard"
+"""What the parent sends a background writer's child instead of the end (None) when the run
+failed: close and remove the partial files (:mod:`recorder.background`)."""
 
 
 class Sink(Protocol):
@@ -71,8 +78,9 @@ class RunWriter:
     """Writes the records of one run, in the order a rollout yields them.
 
     ``out_dir`` is created if needed. It must not already hold ``NAME.mcap`` or ``NAME.rrd``
-    unless ``overwrite=True`` (then they are deleted at once). ``flush_every_steps`` sets how
-    many decision steps a hard kill may lose at most (see :mod:`recorder.mcap_writer`).
+    unless ``overwrite=True`` (then they are replaced when the new run closes, not before).
+    ``flush_every_steps`` sets how many decision steps a hard kill may lose at most (see
+    :mod:`recorder.mcap_writer`).
     ``live`` also streams the recording to a Rerun viewer (needs ``rrd=True``).
     """
 
@@ -87,6 +95,7 @@ class RunWriter:
         live: Live | None = None,
     ) -> None:
         self.mcap_path, self.rrd_path = prepare_output(out_dir, name, rrd, overwrite=overwrite)
+        self._stale = stale_outputs(out_dir, name, rrd) if overwrite else []
         self._t0 = perf_counter()
         self.mcap_s = 0.0
         """Wall time spent in the MCAP sink's scan/step writes (for the logging budget)."""
@@ -190,17 +199,22 @@ class RunWriter:
         """True once a RunSummary was written."""
         return self._summary is not None
 
-    def close(self) -> None:
+    def close(self, *, keep: bool = True) -> None:
         """Write an ``interrupted`` status if no RunSummary came, fsync, close and rename.
 
         Each file is renamed to its final name once its status record is written and it is
         closed; a file whose close failed keeps its ``.partial`` name (the first error is
         raised after both files were tried). If not even a RunStart was written there is no
-        log worth keeping: the partial files are removed. Idempotent.
+        log worth keeping: the partial files are removed. ``keep=False`` (the run failed):
+        the partial files are closed and removed, whatever was written; an older run under
+        the final names stays. Idempotent.
         """
         if self._closed:
             return
         self._closed = True
+        if not keep:
+            self._discard()
+            return
         errors: list[BaseException] = []
 
         def attempt(action: Callable[[], None]) -> bool:
@@ -236,8 +250,22 @@ class RunWriter:
                 partial.unlink(missing_ok=True)
             elif ok:
                 partial.replace(final)
+        if self._started and mcap_ok:
+            for stale in self._stale:  # an older run's .rrd beside a new log without one
+                stale.unlink(missing_ok=True)
         if errors:
             raise errors[0]
+
+    def _discard(self) -> None:
+        """Close both sinks and remove their partial files (errors of the close ignored: the
+        run already failed with its own)."""
+        for sink in (self._mcap, self._rrd):
+            if sink is not None:
+                with contextlib.suppress(Exception):  # the files go away anyway
+                    sink.close()
+        for final in (self.mcap_path, self.rrd_path):
+            if final is not None:
+                _partial(final).unlink(missing_ok=True)
 
     def adopt_name(self, mcap_path: Path, rrd_path: Path | None) -> None:
         """Take other final names: rename both ``.partial`` files now (atomically replacing
@@ -286,7 +314,8 @@ def prepare_output(
     """Check and make the output folder; returns (NAME.mcap, NAME.rrd or None).
 
     A folder that already holds ``NAME.mcap`` or ``NAME.rrd`` holds a run: InputError unless
-    ``overwrite``, which removes both (so no stale ``.rrd`` remains beside a new log). A bad
+    ``overwrite``; nothing is removed here (the writer's close replaces them, and removes a
+    stale ``.rrd`` a new log without one would leave beside it: :func:`stale_outputs`). A bad
     name, a file where the folder should be, or a folder that cannot be made or written to
     is an InputError too, raised before anything is created.
     """
@@ -321,9 +350,13 @@ def prepare_output(
             f"cannot write into the output folder {out_dir} ({exc.strerror or exc}); "
             "choose another folder"
         ) from None
-    for p in existing:
-        p.unlink()
     return mcap_path, (out_dir / f"{name}.rrd" if rrd else None)
+
+
+def stale_outputs(out_dir: Path, name: str, rrd: bool) -> list[Path]:
+    """What an overwriting run removes once its own log is in place: ``NAME.rrd`` when the
+    new run writes none (it would describe the older run)."""
+    return [] if rrd else [Path(out_dir) / f"{name}.rrd"]
 
 
 def partial_path(path: Path) -> Path:
