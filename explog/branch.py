@@ -202,7 +202,8 @@ def run_branch(
 ) -> BranchResult:
     """Branch the log at ``parent_path`` at decision ``at_step`` into ``out_dir/NAME.mcap``.
 
-    Bad input (InputError, nothing under ``out_dir/NAME.*``): an unreadable, damaged or
+    Bad input (InputError, nothing under ``out_dir/NAME.*`` changed): an ``out_dir`` that is
+    or contains the parent log (:func:`recorder.outputs.check_out`), an unreadable, damaged or
     truncated log, a step it does not hold, a refused or unknown field, other weights, and
     (unless ``allow_version_mismatch``) another code version or platform or a re-simulated
     prefix that differs from the log's. ``log``: the parent already read (a caller branching
@@ -217,10 +218,12 @@ def run_branch(
     from explorer.snapshot import SnapshotMismatch, chain
     from explorer.world.floorplan import parse_plan
     from recorder import read_log
-    from recorder.writer import missing_folders, prepare_output, remove_empty
+    from recorder.outputs import check_out
+    from recorder.writer import missing_folders, prepare_output, remove_empty, stale_outputs
 
     wall0 = time.perf_counter()
     parent_path = Path(parent_path)
+    check_out(out_dir, inputs=[parent_path, weights])  # never over the parent (section 9.4)
     if log is None:
         log = read_log(parent_path)
     if log.truncated or log.summary is None:
@@ -303,6 +306,9 @@ def run_branch(
         if final_rrd is not None and writer.rrd_path is not None:
             os.replace(writer.rrd_path, final_rrd)
         os.replace(writer.mcap_path, final_mcap)
+        if overwrite:  # an older run's .rrd must not stay beside a branch written without one
+            for stale in stale_outputs(out_dir, name, rrd):
+                stale.unlink(missing_ok=True)
         done = True
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -158,9 +158,21 @@ def import_grid(
     overwrite: bool = False,
 ) -> GridPlan:
     """Normalise a grid (YAML map, PGM/PNG image, ``.npy``, or a ROS 2 bag's OccupancyGrid on
-    ``topic`` at ``at``) into a map_server pair at ``out``."""
-    if out.exists() and not overwrite:
-        raise InputError(f"{out} already exists; pass --overwrite to replace it")
+    ``topic`` at ``at``) into a map_server pair at ``out``.
+
+    Both files are written under temporary names and renamed when complete (an older pair
+    stays whole until then); either one existing needs ``overwrite``; a pair that would
+    replace or contain the source (a ``.pgm`` beside ``out`` that is the source image) is
+    refused (:func:`recorder.outputs.check_out`)."""
+    from recorder.outputs import check_out
+
+    pgm = out.with_suffix(".pgm")
+    check_out(out, inputs=[source], also=[pgm])
+    for path in (out, pgm):
+        if path.is_dir():
+            raise InputError(f"{path} is a directory; pass a .yaml file path for --out")
+        if path.exists() and not overwrite:
+            raise InputError(f"{path} already exists; pass --overwrite to replace it")
     if close_gaps_m is not None and not outside_border:
         raise InputError("--close-gaps-m closes the outline before --outside-border; pass both")
     plan = _load_source(
@@ -211,6 +223,8 @@ def _load_source(
 ) -> GridPlan:
     from recorder.ros2 import is_bag, read_occupancy_grid
 
+    if source.is_dir() and not is_bag(source):
+        raise InputError(f"{source} is a directory, not a ROS 2 bag (no metadata.yaml in it)")
     if not is_bag(source):
         return load_grid_source(
             source, resolution_m=resolution_m, free_value=free_value, occupied_value=occupied_value

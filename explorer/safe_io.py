@@ -40,8 +40,32 @@ def regular_file(path: str | Path, what: str) -> Path:
     except OSError as exc:
         raise InputError(f"{what} {printable(str(p))}: {exc.strerror or exc}") from None
     if not stat.S_ISREG(st.st_mode):
-        raise InputError(f"{what} {printable(str(p))} is not a file{_NOT_REGULAR}")
+        raise InputError(f"{what} {printable(str(p))} {kind_of(st.st_mode)}{_NOT_REGULAR}")
     return p
+
+
+def kind_of(mode: int) -> str:
+    """What a path that is not a regular file is, for a message: "is a directory" or "is not
+    a regular file (a FIFO)", ... (``mode``: its ``st_mode``)."""
+    if stat.S_ISDIR(mode):
+        return "is a directory"
+    for test, name in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return f"is not a regular file ({name})"
+    return "is not a regular file (a device)"
+
+
+def missing_file(path: str | Path, what: str) -> InputError:
+    """The one-line error for a ``path`` that is not a regular file: not found, is a
+    directory, is not a regular file."""
+    p = Path(path)
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        return InputError(f"{what} {printable(str(p))} not found")
+    except OSError as exc:
+        return InputError(f"{what} {printable(str(p))}: {exc.strerror or exc}")
+    return InputError(f"{what} {printable(str(p))} {kind_of(mode)}")
 
 
 def read_bytes(path: str | Path, what: str, *, limit: int = MAX_TEXT_BYTES) -> bytes:
@@ -55,7 +79,7 @@ def read_bytes(path: str | Path, what: str, *, limit: int = MAX_TEXT_BYTES) -> b
     with os.fdopen(fd, "rb") as f:
         st = os.fstat(f.fileno())
         if not stat.S_ISREG(st.st_mode):
-            raise InputError(f"{what} {printable(str(p))} is not a file{_NOT_REGULAR}")
+            raise InputError(f"{what} {printable(str(p))} {kind_of(st.st_mode)}{_NOT_REGULAR}")
         if st.st_size > limit:
             raise InputError(
                 f"{what} {printable(str(p))} is {st.st_size} bytes, more than the {limit} read"

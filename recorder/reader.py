@@ -390,6 +390,12 @@ def read_log(path: Path | str) -> LogData:
     """
     path = Path(path)
     if not path.is_file():
+        if path.is_dir():
+            raise InputError(f"{path} is a directory, not a log file; pass one .mcap file")
+        if path.exists():
+            raise InputError(
+                f"{path} is not a regular file (a FIFO, socket or device); pass an .mcap file"
+            )
         raise FileNotFoundError(2, "no such log file", str(path))
     try:
         data = path.read_bytes()

@@ -62,6 +62,9 @@ def branch_command(
     from explog.branch import run_branch
     from explog.overrides import split_config_options
     from recorder import read_log
+    from recorder.outputs import check_out
+
+    check_out(out, inputs=[log, weights])
 
     split = split_config_options(list(ctx.args))
     if split.rest:

@@ -544,7 +544,7 @@ def load_grid_source(
     """
     p = Path(path)
     if not p.is_file():
-        raise InputError(f"map {p} not found")
+        raise safe_io.missing_file(p, "map")
     suffix = p.suffix.lower()
     if suffix in (".yaml", ".yml"):
         return load_ros_map(p)
