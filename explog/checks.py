@@ -3,15 +3,23 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 from explorer.errors import InputError
 from explorer.safe_io import printable
 
 
-def output_folder(path: Path, flag: str = "--out") -> None:
-    """Refuse (one line) an output folder that is a file, lies below a file, or cannot be
+def output_folder(
+    path: Path, flag: str = "--out", *, inputs: Iterable[Path | str | None] = ()
+) -> None:
+    """Refuse (one line) an output folder that is or contains one of the command's
+    ``inputs``, the working directory, the home directory or a filesystem root (the one rule:
+    :func:`recorder.outputs.check_out`), that is a file, lies below a file, or cannot be
     created or written; nothing is created here."""
+    from recorder.outputs import check_out
+
+    check_out(path, inputs=inputs, flag=flag)
     shown = printable(str(path))
     try:
         if path.exists() and not path.is_dir():

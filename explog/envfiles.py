@@ -133,6 +133,9 @@ def preview_env_file(
     plan_path: Path, out: Path, *, resolution_m: float = 0.1, overwrite: bool = False
 ) -> Path:
     """Render ``plan_path`` (HouseExpo JSON, grid plan or map_server YAML) to a PNG."""
+    from recorder.outputs import check_out
+
+    check_out(out, inputs=[plan_path])
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists; pass --overwrite to replace it")
     plan = load_plan(plan_path)

@@ -52,7 +52,9 @@ def curves_command(
         save_figure,
     )
     from explog.summary import report_selection
+    from recorder.outputs import check_out
 
+    check_out(out, inputs=[runs])
     check_figure_path(out, overwrite=overwrite)
     find_logs(runs)
     frames = load_frames(runs, ["runs", "coverage"])
@@ -97,7 +99,7 @@ def analyze_command(
     from analysis.report import analyze
     from explog.checks import output_folder
 
-    output_folder(out)  # before any log is loaded
+    output_folder(out, inputs=[runs])  # before any log is loaded
 
     report = analyze(
         runs,
@@ -168,7 +170,7 @@ def study_command(
             raise InputError("--envs: name at least one environment")
         if not study.is_dir():
             raise InputError(f"no study folder {study}")
-        output_folder(out)
+        output_folder(out, inputs=[study])
         from analysis.why_report import why_report
 
         files = why_report(study, out, envs=names, cache_dir=cache_dir)
@@ -182,6 +184,6 @@ def study_command(
         raise InputError(f"--axes: unknown axis {', '.join(unknown)}")
     if not study.is_dir():
         raise InputError(f"no study folder {study}")
-    output_folder(out)
+    output_folder(out, inputs=[study])
     files = study_report(study, out, axes=names, cache_dir=cache_dir)
     print(f"wrote {len(files)} files to {out}; see {out / 'sensitivity_results.md'}")

@@ -121,7 +121,9 @@ def calibration_command(
     if any(n < 1 for n in ns):
         raise InputError(f"--n-samples must be positive, got {n_samples!r}")
     from analysis.calibration import format_row
+    from explog.checks import output_folder
 
+    output_folder(out, inputs=sources)
     rows = calibration_report(sources, out, n_samples=ns or None)
     for r in rows:
         print(format_row(r))

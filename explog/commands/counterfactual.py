@@ -41,7 +41,10 @@ def counterfactual_command(
     through the sweep executors, and write REPORT/counterfactual.md, .csv, .tex and
     regret.png, .svg, .pdf:
     each decision's cost in seconds (branch minus parent) beside its noise floor."""
+    from explog.checks import output_folder
     from explog.counterfactual import counterfactual
+
+    output_folder(out, inputs=sources)  # the root is resumable: never deleted
 
     def note(text: str) -> None:
         print(f"explog: {text}", file=sys.stderr)

@@ -58,9 +58,11 @@ def dataset_build(
     """Explore plans with I_n and store crop pairs (frontier x step) for training and Table I.
 
     With --plans, use e.g. --samples-per-plan 1000 to keep every crop of each run."""
+    from explog.checks import output_folder
     from explorer.training.builder import build_dataset
     from explorer.training.dataset import DatasetConfig, read_manifest
 
+    output_folder(out, inputs=[plans])  # the root is resumable: never deleted
     _one_thread()
     config = DatasetConfig(
         out_dir=str(out),

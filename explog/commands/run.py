@@ -34,7 +34,11 @@ def run_command(ctx: typer.Context) -> None:
     from explog.runargs import parse_run_args
 
     args = parse_run_args(list(ctx.args))
+    from explog.checks import output_folder
     from explog.viewer import NO_DISPLAY, has_display
+
+    weights = args.config.prediction.weights_path if args.config.uses_network else None
+    output_folder(args.out, inputs=[args.config.env_path, args.from_log, weights])
 
     live = server = None
     if args.web and not args.live:

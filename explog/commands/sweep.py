@@ -127,8 +127,8 @@ def sweep_command(
 
     if executor not in EXECUTORS:
         raise InputError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
-    output_folder(out)
     envs = [*(plans or []), *(env or [])]
+    output_folder(out, inputs=[*envs, config])
     grid_spec = parse_grid(grid or [])
     base = None
     if config is not None:
