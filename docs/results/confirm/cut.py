@@ -17,7 +17,7 @@ from typing import Any
 
 from recorder import topics
 from recorder.compare import LogMessage, log_messages
-from recorder.schema import Step
+from recorder.schema import Step, message_class
 
 
 @dataclass(frozen=True)
@@ -56,10 +56,11 @@ def cut_of(log: Any, threshold_m: float) -> Cut:
 
 
 def _normalised(m: LogMessage) -> bytes:
-    """A message's bytes without the step's run id (the configuration, hence the id, differs)."""
+    """A message's bytes without the run id that steps and snapshots carry (the
+    configuration, hence the id, differs)."""
     data = m.data
-    if m.topic == topics.STEP:
-        msg = Step()
+    if m.topic in (topics.STEP, topics.SNAPSHOT):
+        msg = Step() if m.topic == topics.STEP else message_class("Snapshot")()
         msg.ParseFromString(data)
         msg.ClearField("run_id")
         data = msg.SerializeToString(deterministic=True)
@@ -68,13 +69,16 @@ def _normalised(m: LogMessage) -> bytes:
 
 
 def _body(path: Path) -> Iterator[LogMessage]:
-    return (m for m in log_messages(path) if m.topic != topics.STATUS)
+    """Every message but the status (the summary differs by design) and the wall-clock timing
+    channel (not deterministic)."""
+    skip = {topics.STATUS, *topics.NONDETERMINISTIC}
+    return (m for m in log_messages(path) if m.topic not in skip)
 
 
 def digests(with_rule: Path, without_rule: Path) -> tuple[str, str, int, LogMessage | None]:
-    """sha256 of the run with the rule (every message but the status) and of the run without
-    it cut to as many messages, the count, and the first message after the cut (None if the
-    log ends there)."""
+    """sha256 of the run with the rule (every message but the status and timing) and of the
+    run without it cut to as many messages, the count, and the first message after the cut
+    (None if the log ends there)."""
     a, b = hashlib.sha256(), hashlib.sha256()
     n = 0
     for m in _body(with_rule):
