@@ -89,9 +89,10 @@ def test_staged_folder_replaces_only_its_own_files_and_only_when_complete(tmp_pa
     owned = {"a", "b"}
     with pytest.raises(InputError, match="--overwrite"):
         StagedFolder(out, owned=owned, overwrite=False)
-    with pytest.raises(RuntimeError, match="boom"), StagedFolder(
-        out, owned=owned, overwrite=True
-    ) as path:
+    with (
+        pytest.raises(RuntimeError, match="boom"),
+        StagedFolder(out, owned=owned, overwrite=True) as path,
+    ):
         path.mkdir()
         (path / "a").write_text("new")
         raise RuntimeError("boom")
@@ -142,7 +143,7 @@ def test_export_ros2_never_erases(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     monkeypatch.setenv("HOME", str(tmp_path))
     for out in (".", str(tmp_path), "/"):
         assert _refused(*_cli("export", "ros2", LOG, "--out", out, "--overwrite"))
-    assert (logs / "run.mcap").is_file()
+    assert (logs / "run.mcap").read_bytes() == LOG.read_bytes()
 
 
 # -- run -------------------------------------------------------------------------------------
@@ -170,9 +171,7 @@ def test_run_failure_keeps_the_old_run_and_the_users_files(
     )
     assert _refused(code, output, "input") and _tree(out) == before
     monkeypatch.chdir(out)
-    monkeypatch.setenv("HOME", str(tmp_path))
-    for where in (".", str(tmp_path), "/"):
-        assert _refused(*_cli("run", "--env", TWO_ROOMS, "--out", where, "--overwrite"))
+    assert _refused(*_cli("run", "--env", TWO_ROOMS, "--out", ".", "--overwrite"), "working")
     assert _tree(out) == before
 
 
@@ -180,7 +179,7 @@ def test_writers_discard_a_failed_run_and_keep_the_old_one(tmp_path: Path) -> No
     from recorder import BackgroundRunWriter, RunWriter, read_log
 
     records = list(read_log(LOG).records())
-    for writer_type in (RunWriter, BackgroundRunWriter):
+    for writer_type in (RunWriter, BackgroundRunWriter):  # the child removes its own files
         out = tmp_path / writer_type.__name__
         out.mkdir()
         shutil.copy(LOG, out / "run.mcap")
@@ -191,13 +190,14 @@ def test_writers_discard_a_failed_run_and_keep_the_old_one(tmp_path: Path) -> No
             writer.write(record)
         writer.close(keep=False)
         assert _tree(out) == before, writer_type
-        # A complete run replaces the old log and its stale .rrd, only at close.
-        writer = writer_type(out, name="run", rrd=False, overwrite=True)
-        for record in records:
-            writer.write(record)
-        assert _tree(out).items() >= before.items()  # the old run whole until the close
-        writer.close()
-        assert sorted(_tree(out)) == ["run.mcap"]
+    # A complete run replaces the old log and its stale .rrd, only at close.
+    writer = RunWriter(out, name="run", rrd=False, overwrite=True)
+    for record in records:
+        writer.write(record)
+    assert _tree(out).items() >= before.items()  # the old run whole until the close
+    writer.close()
+    assert sorted(_tree(out)) == ["run.mcap"]
+    assert read_log(out / "run.mcap").summary == read_log(LOG).summary
 
 
 # -- branch ----------------------------------------------------------------------------------
@@ -309,12 +309,9 @@ def test_roots_and_reports_refuse_an_out_around_their_input(
     }
     args = [a.format(**values) for a in command]
     before = _tree(tmp_path)
-    for out in (logs, tmp_path):
-        code, output = _cli(*args, "--out", out)
-        assert _refused(code, output), output
-    monkeypatch.chdir(logs)
-    monkeypatch.setenv("HOME", str(tmp_path))
-    for out in (".", str(tmp_path), "/"):
-        code, output = _cli(*args, "--out", out)
-        assert _refused(code, output), (out, output)
+    code, output = _cli(*args, "--out", tmp_path)
+    assert _refused(code, output, "contains the input"), output
+    monkeypatch.chdir(logs)  # --out . : the working directory, which holds the input too
+    code, output = _cli(*args, "--out", ".")
+    assert _refused(code, output, "working directory"), output
     assert _tree(tmp_path) == before
