@@ -134,6 +134,9 @@ def preview_env_file(
     plan_path: Path, out: Path, *, resolution_m: float = 0.1, overwrite: bool = False
 ) -> Path:
     """Render ``plan_path`` (HouseExpo JSON, grid plan or map_server YAML) to a PNG."""
+    from recorder.outputs import check_out
+
+    check_out(out, inputs=[plan_path])
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists; pass --overwrite to replace it")
     plan = load_plan(plan_path)
@@ -166,9 +169,21 @@ def import_grid_report(
     """Normalise a grid (YAML map, PGM/PNG image, ``.npy``, or a ROS 2 bag's OccupancyGrid on
     ``topic`` at ``at``) into a map_server pair at ``out``; also the line saying how much it
     kept (:func:`kept_line`). Refused when it keeps no room for the robot or under
-    :data:`MIN_KEPT_SHARE` of the free-looking cells."""
-    if out.exists() and not overwrite:
-        raise InputError(f"{out} already exists; pass --overwrite to replace it")
+    :data:`MIN_KEPT_SHARE` of the free-looking cells.
+
+    Both files are written under temporary names and renamed when complete (an older pair
+    stays whole until then); either one existing needs ``overwrite``; a pair that would
+    replace or contain the source (a ``.pgm`` beside ``out`` that is the source image) is
+    refused (:func:`recorder.outputs.check_out`)."""
+    from recorder.outputs import check_out
+
+    pgm = out.with_suffix(".pgm")
+    check_out(out, inputs=[source], also=[pgm])
+    for path in (out, pgm):
+        if path.is_dir():
+            raise InputError(f"{path} is a directory; pass a .yaml file path for --out")
+        if path.exists() and not overwrite:
+            raise InputError(f"{path} already exists; pass --overwrite to replace it")
     if close_gaps_m is not None and not outside_border:
         raise InputError("--close-gaps-m closes the outline before --outside-border; pass both")
     plan = _load_source(
@@ -307,6 +322,8 @@ def _load_source(
 ) -> GridPlan:
     from recorder.ros2 import is_bag, read_occupancy_grid
 
+    if source.is_dir() and not is_bag(source):
+        raise InputError(f"{source} is a directory, not a ROS 2 bag (no metadata.yaml in it)")
     if not is_bag(source):
         return load_grid_source(
             source, resolution_m=resolution_m, free_value=free_value, occupied_value=occupied_value
