@@ -63,6 +63,8 @@ class BranchResult:
     prefix_note: str  # "" when the prefix matched the parent's
     wall_time_s: float
     restored_at: int | None = None  # the decision whose snapshot was restored; None: replayed
+    checked_elsewhere: bool = False
+    """The parent log is of another source tree and the re-simulated prefix matched it."""
     startup_s: float = float("nan")
     """Wall time before the first decision of the branch's own simulation: checks, building
     the world, restoring the snapshot (or re-simulating the prefix), copying the prefix."""
@@ -85,7 +87,19 @@ def branch_config(
     values: Mapping[str, Any] | None = None,
     score_all: bool = False,
 ) -> tuple[RunConfig, str]:
-    """The configuration from decision K on, and a one-line description of what changed."""
+    """The configuration from decision K on, and a one-line description of what changed
+    (``parent``: the configuration the parent decided K with)."""
+    new, changed, _ = _branch_config(parent, method=method, values=values, score_all=score_all)
+    return new, changed
+
+
+def _branch_config(
+    parent: RunConfig,
+    *,
+    method: str | None,
+    values: Mapping[str, Any] | None,
+    score_all: bool,
+) -> tuple[RunConfig, str, tuple[tuple[str, Any], ...]]:
     values = dict(values or {})
     for name in values:
         why = refused_field(name)
@@ -97,7 +111,7 @@ def branch_config(
     new = with_values(parent, values)
     old_d, new_d = _flat(parent.to_dict()), _flat(new.to_dict())
     changed = [f"{k}: {old_d.get(k)} -> {v}" for k, v in new_d.items() if old_d.get(k) != v]
-    return new, "; ".join(changed) or "nothing"
+    return new, "; ".join(changed) or "nothing", tuple(sorted(values.items()))
 
 
 def _flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -110,22 +124,36 @@ def _flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def version_differences(log: Any, *, network: bool) -> list[str]:
+@dataclass(frozen=True)
+class VersionDifferences:
+    """How this code and platform differ from the ones that wrote the parent log."""
+
+    code: str | None  # the source tree hash differs (or the log records none)
+    platform: tuple[str, ...]  # package versions a re-simulation depends on, and the CPU
+
+    def all(self) -> list[str]:
+        return [*([self.code] if self.code else []), *self.platform]
+
+
+def version_differences(log: Any, *, network: bool) -> VersionDifferences:
     """How this code and platform differ from the parent's: its source tree hash, and the
     versions of the packages a re-simulation depends on (and the CPU)."""
     from analysis.provenance import SIMULATION_PACKAGES, platform_differences
     from explog.provenance import source_sha256
 
-    out: list[str] = []
+    code: str | None = None
     recorded = str(dict(log.start.provenance).get("source_sha256", ""))
     here = source_sha256(None)
     if not recorded:
-        out.append("the log records no source sha256 (written before provenance was logged)")
+        code = "the log records no source sha256 (written before provenance was logged)"
     elif recorded != here:
-        out.append(f"code: source sha256 {recorded[:12]} in the log, {here[:12]} here")
+        code = f"code: source sha256 {recorded[:12]} in the log, {here[:12]} here"
     packages = [*SIMULATION_PACKAGES, *(["torch"] if network else [])]
-    out += list(platform_differences(log, packages))
-    return out
+    return VersionDifferences(code, tuple(platform_differences(log, packages)))
+
+
+CHECKED_ELSEWHERE = "prefix re-simulated and checked under another source version"
+"""What an exact branch of a log of another source tree says (docs/method.md section 9.6)."""
 
 
 def prefix_difference(parent: Path, branch: Path, at_step: int) -> str | None:
@@ -231,36 +259,53 @@ def run_branch(
     if replicate is not None and replicate < 0:
         raise InputError(f"replicate must be >= 0, got {replicate}")
     try:
-        parent = RunConfig.from_dict(dict(log.start.config))
+        # A branched parent's decisions follow its own branch (docs/method.md section 9.6).
+        base = logged_branch(log)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise InputError(f"{parent_path}: the logged branch does not load ({exc})") from None
+    try:
+        root = base.parent if base is not None else RunConfig.from_dict(dict(log.start.config))
     except (InputError, TypeError) as exc:
         raise InputError(f"{parent_path}: the logged configuration does not load ({exc})") from None
-    config, changed = branch_config(parent, method=method, values=values, score_all=score_all)
+    inherited = base.config_at(at_step) if base is not None else root
+    config, changed, changes = _branch_config(
+        inherited, method=method, values=values, score_all=score_all
+    )
+    branch = Branch(
+        at_step, root, config, mode=mode, replicate=replicate, base=base, changes=changes
+    )
     plan = parse_plan(log.start.plan_json, source=f"{parent_path} (embedded plan)")
-    needs = parent.uses_prediction or config.uses_prediction
+    needs = any(c.uses_prediction for c in branch.configs())
     differences = version_differences(log, network=needs)
-    if differences and not allow_version_mismatch:
+    if differences.platform and not allow_version_mismatch:
         raise InputError(
-            f"{parent_path}: written by another version ({'; '.join(differences)}); "
+            f"{parent_path}: written by another version ({'; '.join(differences.all())}); "
             "the prefix cannot be re-simulated exactly (--allow-version-mismatch: approximate)"
         )
+    # Another source tree only: re-simulate the prefix and compare it with the log's.
+    check_elsewhere = differences.code is not None and not differences.platform
+    approximate = [] if check_elsewhere else differences.all()
     predictor = None
     weights_sha = ""
     if needs:
         from analysis.provenance import recorded_weights_sha256
 
-        with_path = resolve_weights(config, weights)
-        parent = replace(parent, prediction=with_path.prediction)
-        config = replace(config, prediction=with_path.prediction)
-        predictor = load_predictor(config, weights=Path(config.prediction.weights_path))
+        path = resolve_weights(config, weights).prediction.weights_path
+        branch = with_weights(branch, path)
+        predictor = load_predictor(
+            next(c for c in branch.configs() if c.uses_prediction), weights=Path(path)
+        )
         assert predictor is not None
         weights_sha = predictor.weights_sha256
         recorded = recorded_weights_sha256(log)
-        if parent.uses_prediction and recorded is not None and recorded != weights_sha:
+        parent_configs = base.configs() if base is not None else (root,)
+        parent_used = any(c.uses_prediction for c in parent_configs)
+        if parent_used and recorded not in (None, weights_sha):
             raise InputError(
-                f"weights differ: {config.prediction.weights_path} has sha256 "
-                f"{weights_sha[:12]}, the parent run used {recorded[:12]}; pass --weights"
+                f"weights differ: {path} has sha256 "
+                f"{weights_sha[:12]}, the parent run used {str(recorded)[:12]}; pass --weights"
             )
-    branch = Branch(at_step, parent, config, mode=mode, replicate=replicate)
+    parent = branch.parent
     prepare_output(out_dir, name, rrd, overwrite=overwrite)  # refuse early, create nothing new
     provenance = _provenance(
         log,
@@ -268,10 +313,12 @@ def run_branch(
         branch,
         changed=changed,
         weights_sha256=weights_sha,
-        approximate=differences,
+        approximate=approximate,
+        checked=differences.code if check_elsewhere else None,
     )
     has_snapshots = chain(log.steps, at_step) is not None
-    resume_at = chain(log.steps, at_step) if use_snapshot else None
+    # A snapshot of another source tree is not restored: the prefix is re-simulated, checked.
+    resume_at = chain(log.steps, at_step) if use_snapshot and not check_elsewhere else None
     out_dir = Path(out_dir)
     created = missing_folders(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -293,11 +340,44 @@ def run_branch(
             found = prefix_difference(parent_path, writer.mcap_path, at_step)
             if found is not None:
                 if not allow_version_mismatch:
+                    why = (
+                        f"written by another source version ({differences.code})"
+                        if check_elsewhere
+                        else "another code version or platform wrote the log"
+                    )
                     raise InputError(
-                        f"{parent_path}: version mismatch: {found} (another code version or "
-                        "platform wrote the log; --allow-version-mismatch: approximate)"
+                        f"{parent_path}: version mismatch: {found} ({why}; "
+                        "--allow-version-mismatch: branch anyway, labelled approximate)"
                     )
                 note = found
+                if check_elsewhere:  # the log written above claims the check passed: relabel
+                    check_elsewhere = False
+                    approximate = [*differences.all(), found]
+                    provenance = _provenance(
+                        log,
+                        parent_path,
+                        branch,
+                        changed=changed,
+                        weights_sha256=weights_sha,
+                        approximate=approximate,
+                        checked=None,
+                    )
+                    with stop_on_signals() as stop:
+                        args = (
+                            log,
+                            tmp,
+                            name,
+                            rrd,
+                            parent,
+                            plan,
+                            predictor,
+                            stop,
+                            branch,
+                            provenance,
+                        )
+                        writer, status = _write_branch(
+                            *args, snapshots=has_snapshots, resume_at=None, overwrite=True
+                        )
         final_mcap = out_dir / f"{name}.mcap"
         final_rrd = out_dir / f"{name}.rrd" if rrd else None
         if final_rrd is not None and writer.rrd_path is not None:
@@ -314,7 +394,8 @@ def run_branch(
         mcap_path=final_mcap,
         rrd_path=final_rrd,
         status=status,
-        exact=not differences and not note and status != RunStatus.INTERRUPTED,
+        exact=not approximate and not note and status != RunStatus.INTERRUPTED,
+        checked_elsewhere=check_elsewhere and status != RunStatus.INTERRUPTED,
         changed=changed,
         prefix_note=note,
         wall_time_s=time.perf_counter() - wall0,
@@ -404,28 +485,76 @@ def _provenance(
     changed: str,
     weights_sha256: str,
     approximate: Sequence[str],
+    checked: str | None,
 ) -> dict[str, str]:
     from explog.provenance import run_provenance
     from explorer.io import sha256_file
 
     out = dict(run_provenance(branch.start_config, weights_sha256=weights_sha256))
+    exact = "exact"
+    if approximate:
+        exact = "approximate: " + "; ".join(approximate)
+    elif checked is not None:
+        exact = f"exact: {CHECKED_ELSEWHERE} ({checked})"
     out.update(
         {
             "branch.parent_sha256": sha256_file(parent_path),
             "branch.parent_log": str(parent_path),
-            "branch.parent_method": branch.parent.method,
+            "branch.parent_method": branch.inherited_at(branch.at_step).method,
             "branch.at_step": str(branch.at_step),
             "branch.mode": branch.mode,
             "branch.changed": changed,
             "branch.replicate": "" if branch.replicate is None else str(branch.replicate),
             "branch.reseeding": RESEEDING if branch.replicate is not None else "none",
-            "branch.exact": "approximate: " + "; ".join(approximate) if approximate else "exact",
+            "branch.exact": exact,
             # What explog reproduce needs to re-run the branch without its parent's log.
             "branch.parent_config": _json(branch.parent.to_dict()),
             "branch.config": _json(branch.config.to_dict()),
+            "branch.changes": _json([list(kv) for kv in branch.changes]),
         }
     )
+    if branch.base is not None:  # the parent's own branch, and its parents'
+        out["branch.base"] = _json(_branch_dict(branch.base))
     return out
+
+
+def _branch_dict(branch: Branch) -> dict[str, Any]:
+    return {
+        "at_step": branch.at_step,
+        "mode": branch.mode,
+        "replicate": branch.replicate,
+        "parent_config": branch.parent.to_dict(),
+        "config": branch.config.to_dict(),
+        "changes": [list(kv) for kv in branch.changes],
+        "base": None if branch.base is None else _branch_dict(branch.base),
+    }
+
+
+def _branch_of(d: Mapping[str, Any]) -> Branch:
+    return Branch(
+        int(d["at_step"]),
+        RunConfig.from_dict(d["parent_config"]),
+        RunConfig.from_dict(d["config"]),
+        mode=d["mode"],
+        replicate=None if d["replicate"] is None else int(d["replicate"]),
+        base=None if d.get("base") is None else _branch_of(d["base"]),
+        changes=tuple((str(k), v) for k, v in d.get("changes", [])),
+    )
+
+
+def with_weights(branch: Branch, weights_path: str) -> Branch:
+    """``branch`` with every configuration of its chain loading ``weights_path``."""
+
+    def at(c: RunConfig) -> RunConfig:
+        return replace(c, prediction=replace(c.prediction, weights_path=weights_path))
+
+    base = branch.base
+    return replace(
+        branch,
+        parent=at(branch.parent),
+        config=at(branch.config),
+        base=None if base is None else with_weights(base, weights_path),
+    )
 
 
 def _json(value: Any) -> str:
@@ -448,9 +577,17 @@ def logged_branch(log: Any) -> Branch | None:
     replicate = int(p["branch.replicate"]) if p.get("branch.replicate") else None
     start = RunConfig.from_dict(dict(log.start.config))
     if "branch.parent_config" in p and "branch.config" in p:
-        parent = RunConfig.from_dict(json.loads(p["branch.parent_config"]))
-        config = RunConfig.from_dict(json.loads(p["branch.config"]))
-        return Branch(k, parent, config, mode=mode, replicate=replicate)  # type: ignore[arg-type]
+        return _branch_of(
+            {
+                "at_step": k,
+                "mode": mode,
+                "replicate": replicate,
+                "parent_config": json.loads(p["branch.parent_config"]),
+                "config": json.loads(p["branch.config"]),
+                "changes": json.loads(p.get("branch.changes", "[]")),
+                "base": json.loads(p["branch.base"]) if "branch.base" in p else None,
+            }
+        )
     parent_log = Path(str(p.get("branch.parent_log", "")))
     hint = (
         f"branched log (decision {k} of {parent_log}, {mode}): reproduce its parent with "

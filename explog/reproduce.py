@@ -152,7 +152,7 @@ def resimulate(
 
     A log of an unfinished run is re-simulated one step past its last step, no further.
     """
-    from explog.branch import logged_branch
+    from explog.branch import logged_branch, with_weights
     from explog.service import load_predictor, resolve_weights
     from explorer.rollout import rollout
     from explorer.world.floorplan import parse_plan
@@ -172,21 +172,24 @@ def resimulate(
             f"{branch.at_step}, then the branch ({branch.mode}, {branch.config.method}"
             + (f", replicate {branch.replicate}" if branch.replicate is not None else "")
             + "), as explog branch ran it"
+            + (
+                f"; its parent is itself a branch ({branch.levels()} levels), followed likewise"
+                if branch.base is not None
+                else ""
+            )
         )
     predictor = None
-    if config.uses_prediction or parent.uses_prediction:
+    used = branch.configs() if branch is not None else (config,)
+    if any(c.uses_prediction for c in used):
         config = resolve_weights(config, weights)
         path = Path(config.prediction.weights_path)
         recorded = recorded_weights_sha256(log)
         if branch is not None:
-            parent = replace(parent, prediction=config.prediction)
-            branch = replace(
-                branch,
-                parent=parent,
-                config=replace(branch.config, prediction=config.prediction),
-            )
+            branch = with_weights(branch, str(path))
+            parent = branch.parent
         # The predictor hashes the bytes it is built from: the file is read and hashed once.
-        predictor = load_predictor(config if config.uses_prediction else parent, weights=path)
+        network = next(c for c in (config, *used) if c.uses_prediction)
+        predictor = load_predictor(network, weights=path)
         assert predictor is not None
         found = predictor.weights_sha256
         if recorded is None:

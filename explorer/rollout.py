@@ -100,8 +100,9 @@ def rollout(
     """Explore until nothing is left, the time cap, or ``should_stop()`` returns True.
 
     ``branch`` (:mod:`explorer.branching`): ``config`` is the parent's; each decision and
-    its pursuit use ``branch.config_at(step)`` instead, and the branch's replicate reseeds the
-    streams just before decision ``branch.at_step``.
+    its pursuit use ``branch.config_at(step)`` instead, and ``branch.reseed_at(step)`` reseeds
+    the streams just before it (a replicate's decision ``at_step``, and its parents' where the
+    parent log is itself a branch).
 
     ``snapshots``: every decision's step record carries the state snapshot taken at its start
     (:mod:`explorer.snapshot`; none under the periodic replanning policy). ``resume``: a
@@ -122,9 +123,12 @@ def rollout(
     start_config = config
     if branch is not None:
         start_config = branch.start_config
-        declared = set(metrics) | set(metrics_for(branch.config, with_prediction=with_prediction))
+        declared = set(metrics)
+        for c in branch.configs():
+            declared |= set(metrics_for(c, with_prediction=with_prediction))
         metrics = tuple(m for m in registry.names() if m in declared)
-    for needed in {config.method, start_config.method}:
+    used = branch.configs() if branch is not None else (config,)
+    for needed in {config.method, start_config.method, *(c.method for c in used)}:
         if registry.get(needed).needs_prediction and predictor is None:
             raise ValueError(f"method {needed} needs a predictor")
     inputs = {"plan_sha256": hashlib.sha256(plan.source_text.encode()).hexdigest()}
@@ -143,7 +147,7 @@ def rollout(
     end_game = EndGameTracker()
     previous_end = GoalEnd.NONE
     snapshots = snapshots and all(
-        takes_snapshots(c) for c in (config, *([branch.config] if branch else []))
+        takes_snapshots(c) for c in (config, *(branch.configs() if branch else ()))
     )
     if resume is not None:
         restored = restore(env, resume[0], resume[1])
@@ -171,8 +175,9 @@ def rollout(
     def decide_step(s: int) -> Planned:
         """Decision ``s`` with its configuration (and the branch's switch just before it)."""
         cfg = config_at(s)
-        if branch is not None and s == branch.at_step and branch.replicate is not None:
-            env.reseed((branch.at_step, branch.replicate))
+        key = branch.reseed_at(s) if branch is not None else None
+        if key is not None:
+            env.reseed(key)
         env.config = cfg
         step_metrics = (
             metrics_for(cfg, with_prediction=with_prediction) if branch is not None else metrics

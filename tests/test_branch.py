@@ -241,18 +241,13 @@ def test_bad_input_leaves_nothing(
     assert not out.exists()
 
 
-def test_truncated_and_other_version_logs_are_refused(closets: Path, tmp_path: Path) -> None:
+def test_truncated_and_other_platform_logs_are_refused(closets: Path, tmp_path: Path) -> None:
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(closets.read_bytes()[:20000])
     with pytest.raises(InputError, match="truncated"):
         run_branch(cut, at_step=1, out_dir=tmp_path / "a", rrd=False)
-    log = read_log(closets)
-    from dataclasses import replace
-
-    other = replace(
-        log, start=replace(log.start, provenance={**log.start.provenance, "source_sha256": "ab"})
-    )
-    with pytest.raises(InputError, match="code: source sha256"):
+    other = _with_provenance(read_log(closets), cpu="Another CPU")
+    with pytest.raises(InputError, match="CPU .*--allow-version-mismatch"):
         run_branch(closets, at_step=1, out_dir=tmp_path / "b", rrd=False, log=other)
     assert not (tmp_path / "b").exists()
     ok = run_branch(
@@ -265,6 +260,56 @@ def test_truncated_and_other_version_logs_are_refused(closets: Path, tmp_path: P
     )
     assert not ok.exact
     assert read_log(ok.mcap_path).start.provenance["branch.exact"].startswith("approximate")
+
+
+def _with_provenance(log, **values: str):  # type: ignore[no-untyped-def]
+    from dataclasses import replace
+
+    return replace(log, start=replace(log.start, provenance={**log.start.provenance, **values}))
+
+
+def test_another_source_version_is_re_simulated_and_checked(
+    closets: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A log of another source tree: its prefix is re-simulated (not restored from its
+    snapshot) and compared message by message; identical, the branch is exact and says so."""
+    other = _with_provenance(read_log(closets), source_sha256="ab" * 32)
+    ok = run_branch(closets, at_step=5, out_dir=tmp_path / "ok", rrd=False, log=other)
+    assert ok.exact and ok.checked_elsewhere and ok.restored_at is None
+    exact = read_log(ok.mcap_path).start.provenance["branch.exact"]
+    assert exact.startswith("exact: prefix re-simulated and checked under another source version")
+    found, _ = first_difference(closets, ok.mcap_path)
+    assert found is None  # the same settings: the parent, message for message
+
+    # Code that computes another step 2: refused in one line naming the step and channel.
+    import explorer.rollout
+
+    real = explorer.rollout._step_record
+
+    def changed(env, step, planned, previous_end):  # type: ignore[no-untyped-def]
+        record = real(env, step, planned, previous_end)
+        return record if step != 2 else replace(record, coverage=record.coverage / 2)
+
+    from dataclasses import replace
+
+    monkeypatch.setattr(explorer.rollout, "_step_record", changed)
+    with pytest.raises(InputError, match="step 2, channel /explog/step") as refused:
+        run_branch(closets, at_step=5, out_dir=tmp_path / "bad", rrd=False, log=other)
+    assert "another source version" in str(refused.value)
+    assert "\n" not in str(refused.value)
+    assert not list((tmp_path / "bad").glob("*"))  # nothing under a final name
+    approx = run_branch(
+        closets,
+        at_step=5,
+        out_dir=tmp_path / "approx",
+        rrd=False,
+        log=other,
+        allow_version_mismatch=True,
+    )
+    assert not approx.exact and not approx.checked_elsewhere
+    assert "step 2, channel /explog/step" in approx.prefix_note
+    exact = read_log(approx.mcap_path).start.provenance["branch.exact"]
+    assert exact.startswith("approximate: code: source sha256") and "step 2" in exact
 
 
 def test_same_choice_recomputes_the_runs_own_goal(closets: Path) -> None:
@@ -379,7 +424,8 @@ def test_a_branched_log_without_its_configurations_names_its_parent(
         if k not in ("branch.parent_config", "branch.config")
     }
     old = replace(log, start=replace(log.start, provenance=p))
-    assert logged_branch(old) == full
+    fallback = logged_branch(old)
+    assert fallback is not None and replace(fallback, changes=full.changes) == full
     gone = replace(log, start=replace(log.start, provenance={**p, "branch.parent_log": "x.mcap"}))
     with pytest.raises(InputError, match="reproduce its parent with `explog reproduce x.mcap`"):
         logged_branch(gone)

@@ -59,7 +59,7 @@ def branch_command(
     env_path, seed, mapping.*, robot.* and sensor.* are refused. Exit 0 done; 2 bad input;
     130/143 interrupted (the branch's log then says interrupted).
     """
-    from explog.branch import run_branch
+    from explog.branch import CHECKED_ELSEWHERE, run_branch
     from explog.overrides import split_config_options
     from recorder import read_log
 
@@ -92,7 +92,9 @@ def branch_command(
             log=parent,
         )
         label = (
-            "exact"
+            f"exact, {CHECKED_ELSEWHERE}"
+            if result.exact and result.checked_elsewhere
+            else "exact"
             if result.exact
             else "unchecked"
             if result.status == "interrupted"
