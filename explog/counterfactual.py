@@ -101,27 +101,47 @@ def _marker(out: Path) -> dict[str, Any] | None:
     return marker if isinstance(marker, dict) else None
 
 
+def check_steps(text: str) -> list[int | float] | None:
+    """The terms of ``--steps`` (None for ``all``): each a decision index K >= 0 (an int) or
+    a coverage C in [0, 1] of a ``cov>=C`` term (a float), none repeated; anything else (an
+    empty list or term, a NaN, a coverage beyond 1) is one InputError line."""
+    hint = "--steps takes all, or comma-separated K (a decision, >= 0) and cov>=C (0 <= C <= 1)"
+    if text.strip() == "all":
+        return None
+    terms: list[int | float] = []
+    for term in (t.strip() for t in text.split(",")):
+        value: int | float
+        if term.startswith("cov>="):
+            try:
+                value = float(term.removeprefix("cov>="))
+            except ValueError:
+                raise InputError(f"{hint}; got {term!r} in {text!r}") from None
+            if not 0.0 <= value <= 1.0:  # also NaN: coverage is a fraction of the free cells
+                raise InputError(f"{hint}; got {term!r}: coverage is a fraction in [0, 1]")
+        elif term.isascii() and term.isdigit():  # digits only: no sign, no blank
+            value = int(term)
+        else:
+            raise InputError(f"{hint}; got {term!r} in {text!r}")
+        if any(type(t) is type(value) and t == value for t in terms):
+            raise InputError(f"{hint}; {term!r} is given twice in {text!r}")
+        terms.append(value)
+    return terms
+
+
 def parse_steps(text: str, n_decisions: int, coverages: Sequence[float] = ()) -> list[int]:
     """``all`` -> every decision with a goal; ``cov>=C`` -> the first decision at coverage C
     or more (none if the run never reaches it); ``K,K,...`` -> those; terms may be mixed,
-    ``cov>=0.9,cov>=0.95,cov>=0.99`` giving the first decision at each coverage."""
-    if text.strip() == "all":
+    ``cov>=0.9,cov>=0.95,cov>=0.99`` giving the first decision at each coverage. The grammar
+    is :func:`check_steps`'s."""
+    terms = check_steps(text)
+    if terms is None:
         return list(range(n_decisions))
     steps: set[int] = set()
-    for term in (t.strip() for t in text.split(",")):
-        if not term:
-            continue
-        if term.startswith("cov>="):
-            try:
-                c = float(term.removeprefix("cov>="))
-            except ValueError:
-                raise InputError(f"--steps cov>=C takes a number, got {term!r}") from None
-            steps.update([k for k, cov in enumerate(coverages[:n_decisions]) if cov >= c][:1])
-            continue
-        try:
-            steps.add(int(term))
-        except ValueError:
-            raise InputError(f"--steps takes all, K,K,... or cov>=C terms, got {text!r}") from None
+    for term in terms:
+        if isinstance(term, float):
+            steps.update([k for k, cov in enumerate(coverages[:n_decisions]) if cov >= term][:1])
+        else:
+            steps.add(term)
     return sorted(steps)
 
 
@@ -191,8 +211,11 @@ def counterfactual(
     for m in methods:
         if m not in registry.names():
             raise InputError(f"unknown method {m!r}; choose from {', '.join(registry.names())}")
-    if replicates < 0:
-        raise InputError(f"--replicates must be >= 0, got {replicates}")
+    from explorer.validation import check_count
+
+    check_count("--replicates", replicates)
+    check_count("--workers", workers, low=1)
+    check_steps(steps)
     jobs: list[BranchJob] = []
     parents: dict[str, tuple[Any, str]] = {}
     plan: list[tuple[str, int, str]] = []  # (parent, K, M) rows to report

@@ -7,6 +7,7 @@ replaced only with ``overwrite``. Bad input is an InputError (one stderr line, e
 from __future__ import annotations
 
 import io
+import math
 from pathlib import Path
 
 import numpy as np
@@ -163,6 +164,7 @@ def import_grid(
         raise InputError(f"{out} already exists; pass --overwrite to replace it")
     if close_gaps_m is not None and not outside_border:
         raise InputError("--close-gaps-m closes the outline before --outside-border; pass both")
+    check_at(at)
     plan = _load_source(
         source,
         resolution_m=resolution_m,
@@ -198,6 +200,19 @@ def import_grid(
     )
     write_ros_map(result, out)
     return result
+
+
+def check_at(at: str) -> None:
+    """``--at``: ``last`` or a finite number of seconds >= 0 (one InputError line otherwise:
+    a NaN compares false with every time, which would read as the last map)."""
+    if at == "last":
+        return
+    try:
+        when = float(at)
+    except ValueError:
+        when = math.nan
+    if not (math.isfinite(when) and when >= 0):
+        raise InputError(f"--at takes 'last' or a finite number of seconds >= 0, got {at!r}")
 
 
 def _load_source(

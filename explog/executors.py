@@ -265,8 +265,9 @@ def execute(
     """Dispatch to the named executor (see the module docstring)."""
     if executor not in EXECUTORS:
         raise InputError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
-    if workers < 1:
-        raise InputError(f"--workers must be >= 1, got {workers}")
+    from explorer.validation import check_count
+
+    check_count("--workers", workers, low=1)
     if address and executor != "ray":
         raise InputError("--address names a Ray cluster; use it with --executor ray")
     if executor == "inline":

@@ -75,9 +75,66 @@ def read_text(path: str | Path, what: str, *, limit: int = MAX_TEXT_BYTES) -> st
         raise InputError(f"{what} {printable(str(path))}: not UTF-8 text") from None
 
 
+MAX_NESTING = 64
+"""Deepest nesting accepted in a JSON or YAML input (a plan, a map YAML file): theirs is a
+few levels; a deeper one is refused by a linear scan before the parser recurses (a parser
+refusing 20,000 levels by RecursionError took minutes)."""
+
+
+def nesting_depth(text: str, *, yaml_blocks: bool = False) -> int:
+    """An upper estimate of the nesting of ``text``: the deepest run of open ``[`` / ``{``
+    outside quoted strings (and YAML comments), plus, with ``yaml_blocks``, the YAML block
+    structure's (indentation levels and ``- `` entries of a line). Linear in the text."""
+    deepest = 0
+    flow = 0
+    indents: list[int] = []
+    for line in text.splitlines() if yaml_blocks else [text]:
+        if yaml_blocks:
+            body = line.lstrip(" ")
+            if body and not body.startswith("#") and flow == 0:
+                indent = len(line) - len(body)
+                while indents and indents[-1] >= indent:
+                    indents.pop()
+                indents.append(indent)
+                dashes = 0
+                while body.startswith("- ") or body == "-":
+                    dashes += 1
+                    body = body[2:].lstrip(" ")
+                deepest = max(deepest, len(indents) + dashes)
+        quote = ""
+        escaped = False
+        for ch in line:
+            if quote:
+                if escaped:
+                    escaped = False
+                elif ch == "\\" and quote == '"':
+                    escaped = True
+                elif ch == quote:
+                    quote = ""
+            elif ch in "\"'":
+                quote = ch
+            elif ch == "#" and yaml_blocks:
+                break
+            elif ch in "[{":
+                flow += 1
+                deepest = max(deepest, flow + len(indents))
+            elif ch in "]}":
+                flow = max(0, flow - 1)
+    return deepest
+
+
+def _check_nesting(text: str, source: str, kind: str) -> None:
+    depth = nesting_depth(text, yaml_blocks=kind == "YAML")
+    if depth > MAX_NESTING:
+        raise InputError(
+            f"{source}: {kind} nested too deeply (about {depth} levels, at most {MAX_NESTING})"
+        )
+
+
 def json_loads(text: str, source: str) -> Any:
     """``json.loads`` whose nesting cannot exhaust the stack (RecursionError -> InputError);
     JSONDecodeError is left to the caller, which names what it expected."""
+    _check_nesting(text, source, "JSON")
     try:
         return json.loads(text)
     except RecursionError:
@@ -91,6 +148,7 @@ def yaml_safe_load(text: str, source: str) -> Any:
 
     if len(text) > MAX_YAML_BYTES:
         raise InputError(f"{source}: {len(text)} bytes is too large for a map YAML file")
+    _check_nesting(text, source, "YAML")
     try:
         for event in yaml.parse(text, Loader=yaml.SafeLoader):
             if isinstance(event, yaml.AliasEvent):

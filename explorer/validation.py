@@ -36,6 +36,7 @@ BOUNDS: dict[str, tuple[float, str]] = {
     "robot.collision_slop_m": (1.0, ""),
     "robot.start_clearance_m": (10.0, ""),
     "sensor.n_beams": (3600, "beams per scan: 0.1 degree apart over a full turn"),
+    "sensor.scan_period_s": (60.0, "a log's times are int64 nanoseconds; a scan a minute"),
     "sensor.range_noise_std_m": (10.0, ""),
     "mapping.margin_m": (100.0, "the grid grows with it"),
     "planner.min_frontier_cells": (1_000_000, ""),
@@ -60,6 +61,7 @@ BOUNDS: dict[str, tuple[float, str]] = {
     "planner.relaxed_clearance_m": (10.0, ""),
     "planner.relaxed_cost_factor": (1_000_000.0, ""),
     "planner.stop_frontier_m": (1_000_000.0, "metres of frontier"),
+    "planner.replan_period_s": (1_000_000.0, "the longest time cap"),
     "prediction.n_samples": (1000, "MC-dropout passes per frontier"),
 }
 """Largest accepted value of each bounded field (dotted name) and why it is bounded."""
@@ -67,8 +69,19 @@ BOUNDS: dict[str, tuple[float, str]] = {
 LOWER_BOUNDS: dict[str, tuple[float, str]] = {
     "sensor.scan_period_s": (1e-3, "scans per simulated second grow as its inverse"),
     "mapping.resolution_m": (1e-3, "the grid grows as its inverse squared"),
+    "sensor.fov_rad": (1e-3, "a narrower fan holds no beam between its bins"),
+    "robot.angular_speed_radps": (1e-3, "the first full turn takes 2*pi / speed of scans"),
+    "robot.linear_speed_mps": (1e-4, "a goal's pursuit takes distance / speed of scans"),
 }
 """Smallest accepted value of fields whose work grows as they shrink."""
+
+COUNT_BOUNDS: dict[str, tuple[int, str]] = {
+    "--replicates": (1000, "each is a whole branched run"),
+    "--workers": (256, "each is a process holding a run"),
+    "--n-samples": (1000, "MC-dropout passes per frontier, as prediction.n_samples"),
+    "--runs-per-plan": (100_000, "each is a whole run"),
+}
+"""Largest accepted value of each count-like command-line option and why."""
 
 MAX_SCANS = 100_000_000
 """At most this many scans per run (planner.time_cap_s / sensor.scan_period_s)."""
@@ -104,6 +117,14 @@ def estimate_step_bytes(config: RunConfig) -> int:
     fan = s.n_beams * p.n_yaws * cells_per_beam * 8 * 4
     tables = candidates * p.n_yaws * 8 * 8
     return int(fan + tables)
+
+
+def check_count(option: str, value: int, *, low: int = 0) -> int:
+    """``value`` of a count-like option (:data:`COUNT_BOUNDS`), or one InputError line."""
+    high, why = COUNT_BOUNDS[option]
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise InputError(f"{option} must be an integer from {low} to {high} ({why}), got {value!r}")
+    return value
 
 
 def validate_config(config: RunConfig) -> None:

@@ -140,6 +140,33 @@ def _control_chars_name(work: Path) -> Case:
     return (["info", str(path)], None)
 
 
+def _branch(work: Path, *flags: str) -> Case:
+    out = work / "branch"
+    return (["branch", str(REFERENCE), "--at-step", "1", *flags, "--out", str(out)], out)
+
+
+def _counterfactual(work: Path, *flags: str) -> Case:
+    out = work / "cf"
+    args = ["counterfactual", str(REFERENCE), "--methods", "I_n", "--executor", "inline"]
+    return ([*args, *flags, "--out", str(out)], out)
+
+
+def _calibration(work: Path, *flags: str) -> Case:
+    out = work / "calibration"
+    return (["calibration", str(REFERENCE), *flags, "--out", str(out)], out)
+
+
+def _study_without_logs(work: Path) -> Case:
+    (work / "study" / "headline").mkdir(parents=True)
+    (work / "study" / "README.md").write_text("a study folder without logs\n")
+    out = work / "results"
+    return (["study", str(work / "study"), "--out", str(out)], out)
+
+
+def _nested_block_yaml(work: Path) -> Case:
+    return _run(work, env=_map_yaml(work, "- " * 20_000 + "1\n"))
+
+
 CASES: dict[str, Builder] = {
     # 4: NaN and inf settings
     "range-noise nan": lambda w: _run(w, "--sensor.range-noise-std-m", "nan"),
@@ -184,5 +211,34 @@ CASES: dict[str, Builder] = {
     "sweep --out FILE": lambda w: (["sweep", str(TWO_ROOMS), "--out", str(_a_file(w))], None),
     # 9: raw bytes escaped
     "control character in a file name": _control_chars_name,
+    # issue 33, item 6: every value bounded before work starts, strict grammars
+    "--sensor.scan-period-s 1e300": lambda w: _run(w, "--sensor.scan-period-s", "1e300"),
+    "--sensor.fov-rad 1e-300": lambda w: _run(w, "--sensor.fov-rad", "1e-300"),
+    "--robot.angular-speed-radps 1e-300": lambda w: _run(
+        w, "--robot.angular-speed-radps", "1e-300"
+    ),
+    "--planner.replan-period-s 1e300": lambda w: _run(
+        w, "--planner.replanning", "periodic", "--planner.replan-period-s", "1e300"
+    ),
+    "branch --replicates 1000000000": lambda w: _branch(w, "--replicates", "1000000000"),
+    "branch --replicates -1": lambda w: _branch(w, "--replicates", "-1"),
+    "calibration --n-samples 1000000000": lambda w: _calibration(w, "--n-samples", "1000000000"),
+    "calibration on a log without predictions": lambda w: _calibration(w),
+    "sweep --workers 100000": lambda w: _sweep(w, "--workers", "100000"),
+    "counterfactual --workers 100000": lambda w: _counterfactual(w, "--workers", "100000"),
+    "counterfactual --replicates 1000000000": lambda w: _counterfactual(
+        w, "--replicates", "1000000000"
+    ),
+    "counterfactual --steps ''": lambda w: _counterfactual(w, "--steps", ""),
+    "counterfactual --steps cov>=2": lambda w: _counterfactual(w, "--steps", "cov>=2"),
+    "counterfactual --steps cov>=nan": lambda w: _counterfactual(w, "--steps", "cov>=nan"),
+    "counterfactual --steps cov>=-1": lambda w: _counterfactual(w, "--steps", "cov>=-1"),
+    "counterfactual --steps -1": lambda w: _counterfactual(w, "--steps", "-1"),
+    "counterfactual --steps 1,1": lambda w: _counterfactual(w, "--steps", "1,1"),
+    "counterfactual --steps 1,,2": lambda w: _counterfactual(w, "--steps", "1,,2"),
+    "envs import --at nan": lambda w: _import(w, "--at", "nan"),
+    "envs import --at -1": lambda w: _import(w, "--at", "-1"),
+    "study on a folder without logs": _study_without_logs,
+    "20000-deep block YAML map": _nested_block_yaml,
 }
 """Every bad input of the issue's list, by a short name."""

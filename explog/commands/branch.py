@@ -71,8 +71,9 @@ def branch_command(
         method = method or str(values.pop("method"))
     if "score_all" in values:
         score_all = bool(values.pop("score_all"))
-    if replicates < 0:
-        raise InputError(f"--replicates must be >= 0, got {replicates}")
+    from explorer.validation import check_count
+
+    check_count("--replicates", replicates)
     parent = read_log(log)
     targets = [(out, None)] if replicates == 0 else [(out / f"r{r}", r) for r in range(replicates)]
     for folder, replicate in targets:

@@ -61,6 +61,7 @@ def calibration_report(
     from analysis import find_logs
     from analysis.calibration import Samples, calibrate, log_samples, write_report
     from analysis.realised import truth_of
+    from explorer.registry import prediction_metrics
     from recorder import read_log
 
     logs = [p for s in sources for p in find_logs(s)]
@@ -70,21 +71,24 @@ def calibration_report(
     again: dict[int, list[Samples]] = {n: [] for n in n_samples or []}
     predictors: dict[str, Any] = {}
     used = 0
+    skipped: list[str] = []  # printed only beside a report: else the one error line says it
     for path in logs:
         log = read_log(path)
         source = dict(log.start.config.get("prediction", {})).get("source", "network")
         if source != "network":
-            print(
-                f"explog: skipped {path}: prediction.source={source} (no variance)", file=sys.stderr
-            )
+            skipped.append(f"{path}: prediction.source={source} (no variance)")
+            continue
+        if not any(m in prediction_metrics() for m in log.start.metrics):
+            method = log.start.config.get("method", "?")
+            skipped.append(f"{path}: no logged prediction (method {method} predicts nothing)")
             continue
         try:
             s = log_samples(log)
         except InputError as exc:
-            print(f"explog: skipped {path}: {exc}", file=sys.stderr)
+            skipped.append(f"{path}: {exc}")
             continue
         if len(s.mean) == 0:
-            print(f"explog: skipped {path}: no logged prediction", file=sys.stderr)
+            skipped.append(f"{path}: no logged prediction")
             continue
         used += 1
         logged.append(s)
@@ -92,7 +96,14 @@ def calibration_report(
             for n, got in _repredicted(log, truth_of(log.start), n_samples, predictors).items():
                 again[n].append(got)
     if not used:
-        raise InputError("no log with a network prediction among the inputs")
+        first = f" ({skipped[0]}" + (f"; {len(skipped) - 1} more)" if len(skipped) > 1 else ")")
+        raise InputError(
+            "no log with a network prediction among the inputs"
+            + (first if skipped else "")
+            + "; calibration reads logs of the PI_* methods or --score-all runs with the network"
+        )
+    for why in skipped:
+        print(f"explog: skipped {why}", file=sys.stderr)
     results = {"logged": calibrate(Samples.concat(logged))}
     for n, parts in again.items():
         results[f"n_s={n}"] = calibrate(Samples.concat(parts))
@@ -118,8 +129,10 @@ def calibration_command(
         ns = [int(t) for t in n_samples.split(",") if t.strip()]
     except ValueError:
         raise InputError(f"--n-samples takes comma-separated integers, got {n_samples!r}") from None
-    if any(n < 1 for n in ns):
-        raise InputError(f"--n-samples must be positive, got {n_samples!r}")
+    from explorer.validation import check_count
+
+    for n in ns:
+        check_count("--n-samples", n, low=1)
     from analysis.calibration import format_row
 
     rows = calibration_report(sources, out, n_samples=ns or None)

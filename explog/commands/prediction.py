@@ -60,7 +60,10 @@ def dataset_build(
     With --plans, use e.g. --samples-per-plan 1000 to keep every crop of each run."""
     from explorer.training.builder import build_dataset
     from explorer.training.dataset import DatasetConfig, read_manifest
+    from explorer.validation import check_count
 
+    check_count("--workers", workers, low=1)
+    check_count("--runs-per-plan", runs_per_plan, low=1)
     _one_thread()
     config = DatasetConfig(
         out_dir=str(out),
@@ -180,6 +183,9 @@ def evaluate_model_command(
         raise InputError(f"--calibration {calibration} is a file, not a folder")
     if calibration_limit is not None and calibration_limit < 1:
         raise InputError(f"--calibration-limit must be >= 1, got {calibration_limit}")
+    from explorer.validation import check_count
+
+    check_count("--n-samples", n_samples, low=1)
     _one_thread()
     torch.set_num_threads(threads)
     datas = data or [Path("cache/dataset")]

@@ -124,9 +124,11 @@ def sweep_command(
     from explog.runargs import load_toml_config
     from explog.sweep import parse_grid, run_sweep, sweep_jobs, unpaired_note
     from explorer.config import RunConfig
+    from explorer.validation import check_count
 
     if executor not in EXECUTORS:
         raise InputError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
+    check_count("--workers", workers, low=1)
     output_folder(out)
     envs = [*(plans or []), *(env or [])]
     grid_spec = parse_grid(grid or [])
