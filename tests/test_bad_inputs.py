@@ -223,3 +223,49 @@ def test_large_plans_are_checked_fast_and_exactly(monkeypatch: pytest.MonkeyPatc
     fast = answers()
     monkeypatch.setattr(floorplan, "_candidate_pairs", lambda *a, **k: None)
     assert answers() == fast and "ok" in fast and len(set(fast)) > 2
+
+
+def test_count_options_and_config_floats_are_bounded_at_their_limits() -> None:
+    """The bounds of issue 33 item 6 refuse exactly past their limit (docs/method.md 9.6)."""
+    from explorer.config import RunConfig, with_values
+    from explorer.validation import BOUNDS, COUNT_BOUNDS, LOWER_BOUNDS, check_count
+
+    for option, (high, _) in COUNT_BOUNDS.items():
+        assert check_count(option, high) == high
+        for bad in (high + 1, -1, True):
+            with pytest.raises(InputError, match=option):
+                check_count(option, bad)  # type: ignore[arg-type]
+    base = RunConfig(env_path=str(TWO_ROOMS))
+    periodic = with_values(base, {"planner.replanning": "periodic"})
+    for name in ("sensor.scan_period_s", "planner.replan_period_s"):
+        high = BOUNDS[name][0]
+        assert with_values(periodic, {name: high}) is not None
+        for bad in (high * 1.01, 1e300):
+            with pytest.raises(InputError, match=name):
+                with_values(periodic, {name: bad})
+    for name in ("sensor.fov_rad", "robot.angular_speed_radps", "robot.linear_speed_mps"):
+        low = LOWER_BOUNDS[name][0]
+        assert with_values(base, {name: low}) is not None
+        with pytest.raises(InputError, match=name):
+            with_values(base, {name: 1e-300})
+
+
+def test_deep_json_and_yaml_are_refused_in_well_under_a_second() -> None:
+    """A linear scan refuses them before the parser recurses (CPU time: the machine may be
+    loaded); the shipped plans and maps nest a few levels and pass."""
+    from explorer import safe_io
+
+    deep = {
+        "JSON": ("[" * 20_000 + "]" * 20_000, safe_io.json_loads),
+        "YAML": ("a: " + "{b: " * 20_000 + "1" + "}" * 20_000, safe_io.yaml_safe_load),
+        "YAML blocks": ("- " * 20_000 + "1", safe_io.yaml_safe_load),
+    }
+    for kind, (text, load) in deep.items():
+        t0 = time.process_time()
+        with pytest.raises(InputError, match="nested too deeply"):
+            load(text, "f")
+        assert time.process_time() - t0 < 0.5, kind
+    for path in [*ROOT.glob("tests/data/**/*.yaml"), *ROOT.glob("datasets/environments/*.json")]:
+        text = path.read_text()
+        assert safe_io.nesting_depth(text, yaml_blocks=path.suffix == ".yaml") <= 8, path
+    assert safe_io.yaml_safe_load("origin: [0, 0, 0]\nimage: 'a[[[.pgm'\n", "f")["origin"]

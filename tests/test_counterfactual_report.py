@@ -27,6 +27,14 @@ def test_steps_mix_coverage_terms_and_indices() -> None:
         parse_steps("cov>=x", 6, cov)
     with pytest.raises(InputError):
         parse_steps("1,two", 6, cov)
+    assert parse_steps("cov>=0,cov>=1", 6, cov) == [0]  # 1.0 first at step 6: not a decision
+    assert parse_steps(" 3 , 1 ", 6, cov) == [1, 3]
+    # Strict: what used to pass silently (and write a report) is refused in one line.
+    for bad in ("", " ", "cov>=2", "cov>=nan", "cov>=-1", "cov>=inf", "-1", "+1", "1,1",
+                "cov>=0.9,cov>=0.90", "1,,2", "1,", "all,1", "\u00b2"):  # fmt: skip
+        with pytest.raises(InputError, match="--steps") as refused:
+            parse_steps(bad, 6, cov)
+        assert "\n" not in str(refused.value), bad
 
 
 def _row(seed: int, own: str, metric: str, step: int, cov: float, parent: float,
