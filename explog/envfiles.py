@@ -203,16 +203,17 @@ def import_grid(
 
 
 def check_at(at: str) -> None:
-    """``--at``: ``last`` or a finite number of seconds >= 0 (one InputError line otherwise:
-    a NaN compares false with every time, which would read as the last map)."""
+    """``--at``: ``last`` or a finite number of seconds (one InputError line otherwise: a NaN
+    compares false with every time, which would read as the last map; a time before the
+    bag's first map is refused by the reader, naming it)."""
     if at == "last":
         return
     try:
         when = float(at)
     except ValueError:
         when = math.nan
-    if not (math.isfinite(when) and when >= 0):
-        raise InputError(f"--at takes 'last' or a finite number of seconds >= 0, got {at!r}")
+    if not math.isfinite(when):
+        raise InputError(f"--at takes 'last' or a finite number of seconds, got {at!r}")
 
 
 def _load_source(

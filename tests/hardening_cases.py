@@ -237,7 +237,7 @@ CASES: dict[str, Builder] = {
     "counterfactual --steps 1,1": lambda w: _counterfactual(w, "--steps", "1,1"),
     "counterfactual --steps 1,,2": lambda w: _counterfactual(w, "--steps", "1,,2"),
     "envs import --at nan": lambda w: _import(w, "--at", "nan"),
-    "envs import --at -1": lambda w: _import(w, "--at", "-1"),
+    "envs import --at inf": lambda w: _import(w, "--at", "inf"),
     "study on a folder without logs": _study_without_logs,
     "20000-deep block YAML map": _nested_block_yaml,
 }

@@ -119,6 +119,18 @@ def analyze_command(
     )
 
 
+def _has_logs(study: Path) -> None:
+    """A study folder without logs is one line, before anything is written."""
+    from recorder.logfiles import find_logs
+
+    try:
+        find_logs(study)
+    except InputError:
+        raise InputError(
+            f"{study}: no logs under this study folder (*.mcap); run the study's sweeps first"
+        ) from None
+
+
 @app.command("study")
 @handles_input_errors
 def study_command(
@@ -159,7 +171,6 @@ def study_command(
     (docs/results/why/plan.md): per cell and environment the means, the fastest, PI_m against
     I_n and I_m, the difference-in-differences verdicts and the provenance of every log."""
     from explog.checks import output_folder
-    from recorder.logfiles import find_logs
 
     if plan not in ("sensitivity", "why"):
         raise InputError(f"--plan: unknown plan {plan!r}; choose sensitivity or why")
@@ -169,7 +180,7 @@ def study_command(
             raise InputError("--envs: name at least one environment")
         if not study.is_dir():
             raise InputError(f"no study folder {study}")
-        find_logs(study)  # a folder without logs: one line, before anything is written
+        _has_logs(study)
         output_folder(out)
         from analysis.why_report import why_report
 
@@ -184,7 +195,7 @@ def study_command(
         raise InputError(f"--axes: unknown axis {', '.join(unknown)}")
     if not study.is_dir():
         raise InputError(f"no study folder {study}")
-    find_logs(study)  # a folder without logs: one line, before anything is written
+    _has_logs(study)
     output_folder(out)
     files = study_report(study, out, axes=names, cache_dir=cache_dir)
     print(f"wrote {len(files)} files to {out}; see {out / 'sensitivity_results.md'}")
