@@ -69,7 +69,7 @@ BOUNDS: dict[str, tuple[float, str]] = {
 LOWER_BOUNDS: dict[str, tuple[float, str]] = {
     "sensor.scan_period_s": (1e-3, "scans per simulated second grow as its inverse"),
     "mapping.resolution_m": (1e-3, "the grid grows as its inverse squared"),
-    "sensor.fov_rad": (1e-3, "a narrower fan holds no beam between its bins"),
+    "sensor.fov_rad": (1e-3, "beams fov / n_beams apart: far narrower, they coincide"),
     "robot.angular_speed_radps": (1e-3, "the first full turn takes 2*pi / speed of scans"),
     "robot.linear_speed_mps": (1e-4, "a goal's pursuit takes distance / speed of scans"),
 }
