@@ -7,6 +7,7 @@ replaced only with ``overwrite``. Bad input is an InputError (one stderr line, e
 from __future__ import annotations
 
 import io
+import math
 from pathlib import Path
 from typing import Any
 
@@ -186,6 +187,7 @@ def import_grid_report(
             raise InputError(f"{path} already exists; pass --overwrite to replace it")
     if close_gaps_m is not None and not outside_border:
         raise InputError("--close-gaps-m closes the outline before --outside-border; pass both")
+    check_at(at)
     plan = _load_source(
         source,
         resolution_m=resolution_m,
@@ -309,6 +311,20 @@ def _check_kept(
             else "a larger --close-gaps-m (none up to 3 m sealed it)"
         )
     raise InputError(f"import would leave {what}: {why}; {fix}")
+
+
+def check_at(at: str) -> None:
+    """``--at``: ``last`` or a finite number of seconds (one InputError line otherwise: a NaN
+    compares false with every time, which would read as the last map; a time before the
+    bag's first map is refused by the reader, naming it)."""
+    if at == "last":
+        return
+    try:
+        when = float(at)
+    except ValueError:
+        when = math.nan
+    if not math.isfinite(when):
+        raise InputError(f"--at takes 'last' or a finite number of seconds, got {at!r}")
 
 
 def _load_source(

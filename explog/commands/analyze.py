@@ -121,6 +121,18 @@ def analyze_command(
     )
 
 
+def _has_logs(study: Path) -> None:
+    """A study folder without logs is one line, before anything is written."""
+    from recorder.logfiles import find_logs
+
+    try:
+        find_logs(study)
+    except InputError:
+        raise InputError(
+            f"{study}: no logs under this study folder (*.mcap); run the study's sweeps first"
+        ) from None
+
+
 @app.command("study")
 @handles_input_errors
 def study_command(
@@ -170,6 +182,7 @@ def study_command(
             raise InputError("--envs: name at least one environment")
         if not study.is_dir():
             raise InputError(f"no study folder {study}")
+        _has_logs(study)
         output_folder(out, inputs=[study])
         from analysis.why_report import why_report
 
@@ -184,6 +197,7 @@ def study_command(
         raise InputError(f"--axes: unknown axis {', '.join(unknown)}")
     if not study.is_dir():
         raise InputError(f"no study folder {study}")
+    _has_logs(study)
     output_folder(out, inputs=[study])
     files = study_report(study, out, axes=names, cache_dir=cache_dir)
     print(f"wrote {len(files)} files to {out}; see {out / 'sensitivity_results.md'}")

@@ -60,7 +60,7 @@ def branch_command(
     env_path, seed, mapping.*, robot.* and sensor.* are refused. Exit 0 done; 2 bad input;
     130/143 interrupted (the branch's log then says interrupted).
     """
-    from explog.branch import run_branch
+    from explog.branch import CHECKED_ELSEWHERE, run_branch
     from explog.overrides import split_config_options
     from recorder import read_log
     from recorder.outputs import check_out
@@ -75,8 +75,9 @@ def branch_command(
         method = method or str(values.pop("method"))
     if "score_all" in values:
         score_all = bool(values.pop("score_all"))
-    if replicates < 0:
-        raise InputError(f"--replicates must be >= 0, got {replicates}")
+    from explorer.validation import check_count
+
+    check_count("--replicates", replicates)
     parent = read_log(log)
     targets = [(out, None)] if replicates == 0 else [(out / f"r{r}", r) for r in range(replicates)]
     for folder, replicate in targets:
@@ -96,7 +97,9 @@ def branch_command(
             log=parent,
         )
         label = (
-            "exact"
+            f"exact, {CHECKED_ELSEWHERE}"
+            if result.exact and result.checked_elsewhere
+            else "exact"
             if result.exact
             else "unchecked"
             if result.status == "interrupted"
