@@ -268,6 +268,7 @@ def run_branch(
         branch,
         changed=changed,
         weights_sha256=weights_sha,
+        weights_pin=getattr(predictor, "weights_pin", ""),
         approximate=differences,
     )
     has_snapshots = chain(log.steps, at_step) is not None
@@ -403,12 +404,15 @@ def _provenance(
     *,
     changed: str,
     weights_sha256: str,
+    weights_pin: str,
     approximate: Sequence[str],
 ) -> dict[str, str]:
     from explog.provenance import run_provenance
     from explorer.io import sha256_file
 
-    out = dict(run_provenance(branch.start_config, weights_sha256=weights_sha256))
+    out = dict(
+        run_provenance(branch.start_config, weights_sha256=weights_sha256, weights_pin=weights_pin)
+    )
     out.update(
         {
             "branch.parent_sha256": sha256_file(parent_path),

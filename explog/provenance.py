@@ -10,6 +10,10 @@ affects, while a commit that touches only docs or tests does not:
   docs, tests, data and other files do not count;
 - ``weights_sha256``: sha256 of the weights file, for runs that use the network ("" otherwise).
 
+Beside them, ``weights_pin`` (runs that loaded weights) says what the weights' bytes were
+checked against when they loaded: ``shipped`` (the sha256 the package pins for a shipped file),
+``sidecar`` (the ``.sha256`` file beside it) or ``unpinned`` (nothing: a user's own file).
+
 ``git_commit`` is recorded beside them for people; it does not key anything (a docs commit
 changes it).
 """
@@ -97,21 +101,26 @@ def run_provenance(
     config: RunConfig,
     *,
     weights_sha256: str,
+    weights_pin: str = "",
     source_roots: tuple[Path, ...] | None = None,
 ) -> dict:
     """The hashes of :data:`KEYS` plus the git commit, for a log and a done-marker.
 
     ``weights_sha256`` comes from the run service (:mod:`explog.service`): the loaded
-    predictor's hash for a run, the file's for a sweep's done check.
+    predictor's hash for a run, the file's for a sweep's done check. ``weights_pin``: the
+    loaded predictor's (module docstring); left out when "" (no weights loaded).
     """
     from recorder.provenance import git_commit
 
-    return {
+    out = {
         "config_sha256": config_sha256(config),
         "source_sha256": source_sha256(source_roots),
         "weights_sha256": weights_sha256,
         "git_commit": git_commit(),
     }
+    if weights_pin:
+        out["weights_pin"] = weights_pin
+    return out
 
 
 def stale_reason(recorded: dict, expected: dict) -> str:

@@ -139,11 +139,17 @@ def prepare_run(
 
     plan = plan if plan is not None else load_plan(config.env_path)
     predictor = load_predictor(config)
+    weights_pin = getattr(predictor, "weights_pin", "")
     if provenance is None:
         weights_sha256 = predictor.weights_sha256 if predictor is not None else ""
         provenance = run_provenance(
-            config, source_roots=source_roots, weights_sha256=weights_sha256
+            config,
+            source_roots=source_roots,
+            weights_sha256=weights_sha256,
+            weights_pin=weights_pin,
         )
+    elif weights_pin:  # the caller's hashes, and what the loading checked
+        provenance = {**provenance, "weights_pin": weights_pin}
     return RunInputs(config, plan, predictor, dict(provenance))
 
 

@@ -112,3 +112,35 @@ def test_cli_bad_weights_file_is_one_line_and_exit_code_2(tmp_path: Path) -> Non
     assert result.exit_code == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "truncated or not safetensors" in lines[0]
+
+
+def test_a_changed_shipped_file_is_refused_without_its_sidecar(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import explorer.paths
+    from explorer.paths import SHIPPED_WEIGHTS
+
+    # A checkout whose shipped weights were replaced and whose sidecar was deleted.
+    shipped_copy = tmp_path / SHIPPED_WEIGHTS
+    shipped_copy.parent.mkdir(parents=True)
+    save_weights(shipped_copy, tiny_model(96))
+    monkeypatch.setattr(explorer.paths, "PROJECT_ROOT", tmp_path)
+    _expect_one_line(shipped_copy, "the package pins 3d65c4c0dbed")
+    # The same bytes elsewhere are a user's own file: they load, unpinned.
+    own = tmp_path / "own.safetensors"
+    own.write_bytes(shipped_copy.read_bytes())
+    assert load_weights(own).pin == "unpinned"
+
+
+def test_provenance_says_how_the_weights_were_pinned(tmp_path: Path) -> None:
+    from explog.service import build_config, prepare_run
+
+    env = Path(__file__).parent / "data" / "two_rooms.json"
+    own = tmp_path / "own.safetensors"
+    save_weights(own, tiny_model(96))
+    assert prepare_run(build_config(env, "PI_m")).provenance["weights_pin"] == "shipped"
+    unpinned = prepare_run(build_config(env, "PI_m", weights=own)).provenance
+    assert unpinned["weights_pin"] == "unpinned" and len(unpinned["weights_sha256"]) == 64
+    own.with_name(own.name + ".sha256").write_text(unpinned["weights_sha256"] + "  own\n")
+    assert prepare_run(build_config(env, "PI_m", weights=own)).predictor.weights_pin == "sidecar"
+    assert "weights_pin" not in prepare_run(build_config(env, "I_m")).provenance

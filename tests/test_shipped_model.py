@@ -40,3 +40,14 @@ def test_shipped_model_predicts_known_free_space_as_free() -> None:
     assert np.array_equal(pred.mean, again.mean)
     # Inside the room, known free cells near the centre are predicted free on average.
     assert pred.mean[0, 30:50, 10:30].mean() < 0.5
+
+
+def test_the_package_pins_the_sha256_the_card_and_sidecar_record() -> None:
+    from explorer.paths import SHIPPED_WEIGHTS
+    from explorer.prediction.weights import PINNED_SHA256
+
+    weights = ROOT / SHIPPED_WEIGHTS
+    card = (weights.parent / "MODEL_CARD.md").read_text()
+    sidecar = weights.with_name(weights.name + ".sha256").read_text().split()[0]
+    assert PINNED_SHA256[SHIPPED_WEIGHTS] == sidecar
+    assert f"sha256 `{PINNED_SHA256[SHIPPED_WEIGHTS]}`" in card

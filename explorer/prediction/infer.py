@@ -139,6 +139,7 @@ class Predictor:
         *,
         device: str = "cpu",
         weights_sha256: str = "",
+        weights_pin: str = "",
         mc_blocks: int | None = None,
     ) -> None:
         self.model = model.eval().to(device)
@@ -147,6 +148,8 @@ class Predictor:
         earlier ones run once per frontier with dropout's expectation."""
         self.weights_sha256 = weights_sha256
         """sha256 of the weights file loaded ("" when built from a model in memory)."""
+        self.weights_pin = weights_pin
+        """What checked those bytes (explorer.prediction.weights.PINS; "" from memory)."""
         self.device = device
         self.config = model.config
         # Eval-mode weights are fixed: fold BN and build the phase kernels once.
@@ -167,7 +170,11 @@ class Predictor:
         dev = resolve_device(device)
         loaded = load_weights(weights_path, device=dev)
         return Predictor(
-            loaded.model, device=dev, weights_sha256=loaded.sha256, mc_blocks=mc_blocks
+            loaded.model,
+            device=dev,
+            weights_sha256=loaded.sha256,
+            weights_pin=loaded.pin,
+            mc_blocks=mc_blocks,
         )
 
     def inputs(

@@ -23,6 +23,7 @@ import torch
 
 from explorer.errors import InputError
 from explorer.io import atomic_path
+from explorer.paths import SHIPPED_WEIGHTS, shipped
 from explorer.prediction.model import ModelConfig, UNet
 
 WEIGHTS_FORMAT = "explog-unet-mcdropout"
@@ -38,6 +39,8 @@ class LoadedWeights:
     info: dict[str, Any]
     sha256: str = ""
     """sha256 (hex) of the file's bytes, the ones the model was built from."""
+    pin: str = ""
+    """How those bytes were checked (:data:`PINS`): ``"shipped"``, ``"sidecar"``, ``"unpinned"``."""
 
 
 def save_weights(path: str | Path, model: UNet, *, info: dict[str, Any] | None = None) -> None:
@@ -66,19 +69,43 @@ SHA256_SUFFIX = ".sha256"
 """A weights file may have its expected sha256 beside it (``NAME.safetensors.sha256``, the
 shipped model has one); load_weights refuses bytes that do not match it."""
 
+PINNED_SHA256: dict[str, str] = {
+    SHIPPED_WEIGHTS: "3d65c4c0dbed4877e3f7afdee46bcebf331ae78481f730a6431843114f7b59bf",
+}
+"""The sha256 of each shipped weights file (by its path relative to the project root, as
+configurations name it), the one datasets/models/MODEL_CARD.md records. Kept in the package,
+where it cannot be deleted with a sidecar: a changed shipped file is refused."""
 
-def _check_recorded_sha256(path: Path, sha256: str) -> None:
+PINS = ("shipped", "sidecar", "unpinned")
+"""What checked a loaded file's bytes: the package's :data:`PINNED_SHA256` (a shipped file),
+the ``.sha256`` sidecar beside it, or nothing (a user's own file: it runs, and the run's
+provenance says ``weights_pin: unpinned``)."""
+
+
+def _check_recorded_sha256(path: Path, sha256: str) -> str:
+    """Which record (:data:`PINS`) the bytes were checked against; InputError on a mismatch."""
+    resolved = path.resolve()
+    for relative, pinned in PINNED_SHA256.items():
+        if shipped(relative).resolve() == resolved:
+            if pinned != sha256:
+                raise InputError(
+                    f"shipped weights file {path} has sha256 {sha256[:12]}, the package pins "
+                    f"{pinned[:12]}: the file was changed; restore it (git checkout {path}) "
+                    "or pass --weights with another file"
+                )
+            return "shipped"
     sidecar = path.with_name(path.name + SHA256_SUFFIX)
     try:
         recorded = sidecar.read_text(encoding="ascii").split()[0].lower()
     except (OSError, UnicodeDecodeError, IndexError):
-        return  # no sidecar: nothing recorded to check against
+        return "unpinned"  # no sidecar: nothing recorded to check against
     if recorded != sha256:
         raise InputError(
             f"weights file {path} has sha256 {sha256[:12]}, {sidecar.name} beside it records "
             f"{recorded[:12]}: the file was changed; restore it (git checkout {path}) or pass "
             "--weights with another file"
         )
+    return "sidecar"
 
 
 def load_weights(path: str | Path, *, device: str = "cpu") -> LoadedWeights:
@@ -98,7 +125,7 @@ def load_weights(path: str | Path, *, device: str = "cpu") -> LoadedWeights:
         raise InputError(
             f"weights file is truncated or not safetensors ({type(exc).__name__}): {_fix(path)}"
         ) from None
-    _check_recorded_sha256(path, sha256)
+    pin = _check_recorded_sha256(path, sha256)
     if metadata.get("format") != WEIGHTS_FORMAT:
         raise InputError(f"weights file has no {WEIGHTS_FORMAT!r} metadata: {_fix(path)}")
     if metadata.get("format_version") != WEIGHTS_FORMAT_VERSION:
@@ -130,7 +157,7 @@ def load_weights(path: str | Path, *, device: str = "cpu") -> LoadedWeights:
             raise InputError(f"weights tensor {name!r} has NaN or inf values: {_fix(path)}")
     model.load_state_dict(tensors)
     model.eval()
-    return LoadedWeights(model=model.to(device), config=config, info=info, sha256=sha256)
+    return LoadedWeights(model=model.to(device), config=config, info=info, sha256=sha256, pin=pin)
 
 
 def _safetensors_metadata(data: bytes) -> dict[str, str]:
