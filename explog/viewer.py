@@ -3,10 +3,13 @@
 
 ``explog view --web`` and ``explog run --live --web`` start one ``rerun --serve-web`` process:
 the web viewer over HTTP on ``web_port`` and the gRPC proxy the recording streams to on
-``grpc_port``, both bound to ``bind`` (127.0.0.1 unless ``--bind`` says otherwise, so that a
-printed ``127.0.0.1`` URL is the whole truth). Rerun itself logs "Address already in use" on a
-busy port and goes on (the browser then shows whatever the other process serves), so both
-ports are checked here first: a busy one is bad input (one line, exit 2).
+``grpc_port``, both bound to ``bind`` (127.0.0.1 unless ``--bind`` says otherwise). Neither
+port has authentication, so a ``--bind`` other than loopback is announced as what it is: the
+address and ports listened on, the URL a browser elsewhere opens, and a warning that anyone
+who can reach them sees the recording (:meth:`WebAddress.announcement`). Rerun itself logs
+"Address already in use" on a busy port and goes on (the browser then shows whatever the
+other process serves), so both ports are checked here first: a busy one is bad input (one
+line, exit 2).
 
 Rerun's viewer prints a first-run banner about its anonymous usage analytics and colours its
 log lines. Its processes started here get ``CI=1`` (which Rerun 0.41 reads as "no analytics":
@@ -18,6 +21,7 @@ process of the user.
 from __future__ import annotations
 
 import errno
+import ipaddress
 import os
 import shutil
 import socket
@@ -61,13 +65,44 @@ class WebAddress:
         return "127.0.0.1" if self.bind in _ANY else self.bind
 
     @property
+    def is_loopback(self) -> bool:
+        """Whether only this machine can reach the ports (127.0.0.0/8, ::1, localhost)."""
+        if self.bind == "localhost":
+            return True
+        try:
+            return ipaddress.ip_address(self.bind).is_loopback
+        except ValueError:  # a host name: whatever it resolves to, it is not named loopback
+            return False
+
+    @property
+    def public_host(self) -> str:
+        """The host a browser opens: the bind address, or this machine's name for every
+        interface (a browser elsewhere cannot open 127.0.0.1)."""
+        return socket.gethostname() if self.bind in _ANY else self.bind
+
+    @property
     def grpc_url(self) -> str:
-        return f"rerun+http://{_url_host(self.host)}:{self.grpc_port}/proxy"
+        return f"rerun+http://{_url_host(self.public_host)}:{self.grpc_port}/proxy"
 
     @property
     def url(self) -> str:
         """The address to open in a browser: the web viewer, connected to the gRPC stream."""
-        return f"http://{_url_host(self.host)}:{self.web_port}/?url={quote(self.grpc_url, safe='')}"
+        host = _url_host(self.public_host)
+        return f"http://{host}:{self.web_port}/?url={quote(self.grpc_url, safe='')}"
+
+    def announcement(self) -> list[str]:
+        """The stderr lines that say where the viewer is: its URL and, off loopback, where it
+        listens and a warning (the ports are unauthenticated)."""
+        lines = [f"explog: web viewer at {self.url}"]
+        if not self.is_loopback:
+            where = "every interface" if self.bind in _ANY else "a non-loopback address"
+            lines.append(
+                f"explog: warning: listening on {_url_host(self.bind or '0.0.0.0')}:"
+                f"{self.web_port} (web) and :{self.grpc_port} (gRPC), {where}, without "
+                "authentication: anyone who can reach this machine can watch the recording; "
+                "pass --bind 127.0.0.1 to keep it local"
+            )
+        return lines
 
 
 def _url_host(host: str) -> str:
@@ -270,7 +305,9 @@ def view_log(
     try:
         if not dry_run and web:
             process = start_web_viewer(address, recording)
-            print(f"explog: web viewer at {address.url}; Ctrl-C to stop", file=sys.stderr)
+            for line in address.announcement():
+                print(line, file=sys.stderr)
+            print("explog: serving until Ctrl-C", file=sys.stderr)
             serve_until_interrupted(process)
         elif not dry_run:
             # returns when the viewer window closes

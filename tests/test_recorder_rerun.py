@@ -204,3 +204,21 @@ def test_live_web_stream_is_served_while_the_file_is_written(tmp_path: Path) -> 
         viewer.stop(server)
     viewer.check_ports_free(address)  # stopped whole: nothing of it holds the ports
     assert _rerun("rrd", "verify", str(tmp_path / "live.rrd")).returncode == 0
+
+
+def test_view_bind_off_loopback_prints_the_real_address_and_a_warning() -> None:
+    local = WebAddress(web_port=19090, grpc_port=19876)
+    assert local.is_loopback and len(local.announcement()) == 1
+    assert WebAddress(bind="localhost").is_loopback and WebAddress(bind="::1").is_loopback
+    every = WebAddress(web_port=19090, grpc_port=19876, bind="0.0.0.0")
+    url, warning = every.announcement()
+    host = socket.gethostname()
+    assert f"http://{host}:19090/" in url and "127.0.0.1" not in url
+    assert "warning" in warning and "0.0.0.0:19090" in warning and "every interface" in warning
+    lan = WebAddress(web_port=19090, grpc_port=19876, bind="192.0.2.7")
+    url, warning = lan.announcement()
+    assert url.endswith(
+        "http://192.0.2.7:19090/?url=rerun%2Bhttp%3A%2F%2F192.0.2.7%3A19876%2Fproxy"
+    )
+    assert "192.0.2.7:19090" in warning and "without authentication" in warning
+    assert "[::]:9090" in WebAddress(bind="::").announcement()[1]

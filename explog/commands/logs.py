@@ -113,7 +113,10 @@ GrpcPort = Annotated[
 ]
 Bind = Annotated[
     str,
-    typer.Option(help="Address the web viewer and its stream listen on (0.0.0.0: every one)."),
+    typer.Option(
+        help="Address the web viewer and its stream listen on (0.0.0.0: every one; off "
+        "loopback a warning: the ports are unauthenticated)."
+    ),
 ]
 
 

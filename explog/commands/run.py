@@ -48,7 +48,8 @@ def run_command(ctx: typer.Context) -> None:
         address = viewer.WebAddress(args.web_port, args.grpc_port, args.bind)
         if args.web:  # the web viewer process first: a busy port ends here, before any run
             server = viewer.start_web_viewer(address)
-            print(f"explog: web viewer at {address.url}", file=sys.stderr)
+            for line in address.announcement():
+                print(line, file=sys.stderr)
         live = Live("web" if args.web else "spawn", grpc_port=address.grpc_port, host=address.host)
     try:
         _run_and_report(args, live)
