@@ -16,12 +16,17 @@ Rules, for a file of N bytes:
   it of explog logs, whose writer always computes it);
 - after the footer comes the closing magic and nothing else.
 
+``require_crcs=False`` (ROS 2 bags, which other writers write without CRCs) accepts a chunk,
+attachment or footer whose CRC is 0 ("not computed" in MCAP) and counts them in
+:attr:`ScanState.unchecked`; a CRC that is there must still match.
+
 Any violation raises :class:`CorruptLog` with the byte offset.
 """
 
 from __future__ import annotations
 
 import io
+import mmap
 import struct
 import zlib
 from collections.abc import Iterator
@@ -99,6 +104,10 @@ class ScanState:
     """The data section is complete."""
     data_crc_checked: bool = False
     """Its data end record had a CRC (0 means "not computed" in MCAP), and it matched."""
+    checked: int = 0
+    """Chunks, attachments and footers whose CRC was there and matched."""
+    unchecked: int = 0
+    """Chunks, attachments and footers without a CRC (only with ``require_crcs=False``)."""
 
 
 def _parse(opcode: int, body: bytes, offset: int) -> McapRecord:
@@ -120,7 +129,18 @@ def _parse(opcode: int, body: bytes, offset: int) -> McapRecord:
     return record
 
 
-def _chunk_records(chunk: Chunk, offset: int) -> Iterator[McapRecord]:
+def _crc_ok(recorded: int, actual: int, state: ScanState, require: bool) -> bool:
+    """Whether a record's CRC passes: it matches, or it is 0 and CRCs are not required."""
+    if recorded == 0 and not require:
+        state.unchecked += 1
+        return True
+    state.checked += 1
+    return recorded != 0 and recorded == actual
+
+
+def _chunk_records(
+    chunk: Chunk, offset: int, state: ScanState, require: bool
+) -> Iterator[McapRecord]:
     if chunk.compression not in ("zstd", ""):
         raise CorruptLog(offset, f"chunk compression {chunk.compression!r}")
     if chunk.uncompressed_size > _MAX_CHUNK_BYTES:
@@ -135,7 +155,7 @@ def _chunk_records(chunk: Chunk, offset: int) -> Iterator[McapRecord]:
             raise CorruptLog(offset, f"chunk does not decompress ({exc})") from None
     if len(data) != chunk.uncompressed_size:
         raise CorruptLog(offset, "chunk size differs from its uncompressed_size")
-    if chunk.uncompressed_crc == 0 or zlib.crc32(data) != chunk.uncompressed_crc:
+    if not _crc_ok(chunk.uncompressed_crc, zlib.crc32(data), state, require):
         raise CorruptLog(offset, "chunk CRC mismatch")
     pos = 0
     while pos < len(data):
@@ -148,7 +168,9 @@ def _chunk_records(chunk: Chunk, offset: int) -> Iterator[McapRecord]:
         pos += 9 + length
 
 
-def scan(data: bytes, state: ScanState) -> Iterator[McapRecord]:
+def scan(
+    data: bytes | mmap.mmap, state: ScanState, *, require_crcs: bool = True
+) -> Iterator[McapRecord]:
     """Every record of the file, chunks opened, in file order; see the module's rules."""
     if data[: len(MAGIC)] != MAGIC:
         raise NotMcap("bad magic bytes" if len(data) >= len(MAGIC) else "too short")
@@ -179,10 +201,10 @@ def scan(data: bytes, state: ScanState) -> Iterator[McapRecord]:
         body = bytes(view[pos + 9 : end])
         record = _parse(opcode, body, pos)
         if isinstance(record, Chunk):
-            yield from _chunk_records(record, pos)
+            yield from _chunk_records(record, pos, state, require_crcs)
         elif isinstance(record, Attachment):
             (crc,) = struct.unpack_from("<I", body, len(body) - 4)
-            if crc == 0 or zlib.crc32(body[:-4]) != crc:
+            if not _crc_ok(crc, zlib.crc32(body[:-4]), state, require_crcs):
                 raise CorruptLog(pos, f"attachment {record.name!r} CRC mismatch")
             yield record
         elif isinstance(record, DataEnd):
@@ -193,7 +215,7 @@ def scan(data: bytes, state: ScanState) -> Iterator[McapRecord]:
             state.data_end_seen = True
             yield record
         elif isinstance(record, Footer):
-            _check_footer(data, record, pos)
+            _check_footer(data, record, pos, state, require_crcs)
             if data[end:] != MAGIC:
                 why = "bytes after the closing magic" if n > end + 8 else "no closing magic"
                 raise CorruptLog(end, why)
@@ -205,12 +227,14 @@ def scan(data: bytes, state: ScanState) -> Iterator[McapRecord]:
         pos = end
 
 
-def _check_footer(data: bytes, footer: Footer, pos: int) -> None:
+def _check_footer(
+    data: bytes | mmap.mmap, footer: Footer, pos: int, state: ScanState, require: bool
+) -> None:
     start = footer.summary_start or pos
-    if not footer.summary_crc or start > pos:
+    if start > pos or (not footer.summary_crc and require):
         raise CorruptLog(pos, "footer without a valid summary CRC")
     fields = _RECORD_HEADER.pack(Opcode.FOOTER, 20) + _FOOTER_FIELDS.pack(
         footer.summary_start, footer.summary_offset_start
     )
-    if zlib.crc32(data[start:pos] + fields) != footer.summary_crc:
+    if not _crc_ok(footer.summary_crc, zlib.crc32(data[start:pos] + fields), state, require):
         raise CorruptLog(pos, "summary CRC mismatch")

@@ -25,6 +25,7 @@ topic              type                               when
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 from dataclasses import dataclass
@@ -56,30 +57,6 @@ def _typestore() -> Any:
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_JAZZY)
-
-
-def _latched_qos() -> Any:
-    from rosbags.interfaces import (
-        Qos,
-        QosDurability,
-        QosHistory,
-        QosLiveliness,
-        QosReliability,
-        QosTime,
-    )
-
-    zero = QosTime(0, 0)
-    return Qos(
-        QosHistory.KEEP_LAST,
-        1,
-        QosReliability.RELIABLE,
-        QosDurability.TRANSIENT_LOCAL,
-        zero,
-        zero,
-        QosLiveliness.AUTOMATIC,
-        zero,
-        False,
-    )
 
 
 @dataclass(frozen=True)
@@ -311,79 +288,77 @@ def export_ros2_bag(log_path: Path, out: Path, *, overwrite: bool = False) -> Ba
     The bag is written under a temporary name beside ``out`` and renamed when complete, so a
     failure leaves nothing under ``out``.
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    from recorder import codec
     from recorder.reader import read_log
 
     out = Path(out)
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists; pass --overwrite to replace it")
     log = read_log(log_path)
-    start = log.start
-    geometry = start.geometry
     work = out.with_name(f".{out.name}.partial")
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
-    ts = _typestore()
-    m = _Msgs(ts)
-    counts: dict[str, int] = dict.fromkeys(MSG, 0)
     try:
-        writer = Writer(work / out.name, version=8, storage_plugin=StoragePlugin.MCAP)
-        writer.open()
-        try:
-            conns = {
-                topic: writer.add_connection(
-                    topic,
-                    msgtype,
-                    typestore=ts,
-                    offered_qos_profiles=[_latched_qos()] if topic in _LATCHED else [],
-                )
-                for topic, msgtype in MSG.items()
-            }
-
-            def put(topic: str, ns: int, msg: Any) -> None:
-                writer.write(conns[topic], ns, ts.serialize_cdr(msg, MSG[topic]))
-                counts[topic] += 1
-
-            first_ns = codec.log_time_ns(log.start_time_s)
-            put("/tf_static", first_ns, m.tf(first_ns, "base_link", "camera_link", 0, 0, 0, 0.02))
-            scan_ns = -1  # the last scan's /scan (ranges of every scan, sensor.log_all_scans)
-            for record in log.records():
-                if isinstance(record, ScanRecord):
-                    ns = codec.log_time_ns(record.sim_time_s)
-                    p = record.pose
-                    put("/clock", ns, m.clock(ns))
-                    put("/tf", ns, m.tf(ns, "map", "base_link", p.x_m, p.y_m, p.yaw_rad))
-                    if record.ranges_m is not None:
-                        scan = m.scan(record.ranges_m, start.fov_rad, start.max_range_m, ns)
-                        put("/scan", ns, scan)
-                        scan_ns = ns
-                    continue
-                if not isinstance(record, StepRecord):
-                    continue  # the start and the summary have no ROS counterpart here
-                step = record
-                ns = codec.log_time_ns(step.sim_time_s)
-                p = step.pose
-                put("/clock", ns, m.clock(ns))
-                put("/tf", ns, m.tf(ns, "map", "base_link", p.x_m, p.y_m, p.yaw_rad))
-                put("/map", ns, m.grid(step, geometry, ns))
-                if step.scan_ranges_m is not None and ns != scan_ns:  # not that scan again
-                    scan = m.scan(step.scan_ranges_m, start.fov_rad, start.max_range_m, ns)
-                    put("/scan", ns, scan)
-                put("/plan", ns, m.path(step.path_xy_m, ns))
-                if step.goal is not None:
-                    put("/goal", ns, m.stamped(ns, step.goal.pose))
-                put("/frontiers", ns, m.frontiers(step, geometry, ns))
-                put("/viewpoints", ns, m.viewpoints(step, start.method, start.n_yaws, ns))
-        finally:
-            writer.close()
+        (work / out.name).mkdir()
+        counts = _write_bag_files(work / out.name, out.name, log)
         if out.exists():
             shutil.rmtree(out)
         (work / out.name).rename(out)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return BagSummary(out, counts)
+
+
+def _write_bag_files(folder: Path, stem: str, log: Any) -> dict[str, int]:
+    """Write the bag's ``STEM.mcap`` and ``metadata.yaml`` into ``folder`` (which exists);
+    returns the message count of each topic."""
+    from recorder import codec
+    from recorder.ros2_storage import BagFileWriter
+
+    start = log.start
+    geometry = start.geometry
+    ts = _typestore()
+    m = _Msgs(ts)
+    writer = BagFileWriter(folder, stem, {t: (k, t in _LATCHED) for t, k in MSG.items()}, ts)
+    try:
+
+        def put(topic: str, ns: int, msg: Any) -> None:
+            writer.write(topic, ns, bytes(ts.serialize_cdr(msg, MSG[topic])))
+
+        first_ns = codec.log_time_ns(log.start_time_s)
+        put("/tf_static", first_ns, m.tf(first_ns, "base_link", "camera_link", 0, 0, 0, 0.02))
+        scan_ns = -1  # the last scan's /scan (ranges of every scan, sensor.log_all_scans)
+        for record in log.records():
+            if isinstance(record, ScanRecord):
+                ns = codec.log_time_ns(record.sim_time_s)
+                p = record.pose
+                put("/clock", ns, m.clock(ns))
+                put("/tf", ns, m.tf(ns, "map", "base_link", p.x_m, p.y_m, p.yaw_rad))
+                if record.ranges_m is not None:
+                    scan = m.scan(record.ranges_m, start.fov_rad, start.max_range_m, ns)
+                    put("/scan", ns, scan)
+                    scan_ns = ns
+                continue
+            if not isinstance(record, StepRecord):
+                continue  # the start and the summary have no ROS counterpart here
+            step = record
+            ns = codec.log_time_ns(step.sim_time_s)
+            p = step.pose
+            put("/clock", ns, m.clock(ns))
+            put("/tf", ns, m.tf(ns, "map", "base_link", p.x_m, p.y_m, p.yaw_rad))
+            put("/map", ns, m.grid(step, geometry, ns))
+            if step.scan_ranges_m is not None and ns != scan_ns:  # not that scan again
+                scan = m.scan(step.scan_ranges_m, start.fov_rad, start.max_range_m, ns)
+                put("/scan", ns, scan)
+            put("/plan", ns, m.path(step.path_xy_m, ns))
+            if step.goal is not None:
+                put("/goal", ns, m.stamped(ns, step.goal.pose))
+            put("/frontiers", ns, m.frontiers(step, geometry, ns))
+            put("/viewpoints", ns, m.viewpoints(step, start.method, start.n_yaws, ns))
+    except BaseException:
+        writer.abort()
+        raise
+    writer.close()
+    return writer.counts
 
 
 @dataclass(frozen=True, eq=False)
@@ -395,13 +370,19 @@ class BagGrid:
     origin_m: tuple[float, float]
     time_s: float  # bag time of the message, seconds after the bag's first message
     frame_id: str
+    unchecked: str = ""
+    """"" when the bag's CRCs were checked; else why damage in it cannot be detected."""
 
 
 def read_occupancy_grid(bag: Path, *, topic: str = "/map", at: str = "last") -> BagGrid:
     """The OccupancyGrid on ``topic`` of a ROS 2 bag: the last one, or (``at`` a number of
-    seconds after the bag's start) the last one at or before that time. Bad input (not a bag,
-    no such topic, not an OccupancyGrid, nothing before the time) is an InputError."""
-    from rosbags.rosbag2 import Reader
+    seconds after the bag's start) the last one at or before that time.
+
+    The whole bag is read and its CRCs checked where it has them (:mod:`recorder.ros2_storage`;
+    :attr:`BagGrid.unchecked` says when it has none). Bad input (no such topic, not an
+    OccupancyGrid, nothing before the time) and a damaged bag (any failure to read or
+    deserialise, a message that is not a consistent grid) are an InputError line."""
+    from recorder.ros2_storage import damaged, read_topic
 
     bag = Path(bag)
     when: float | None = None
@@ -410,48 +391,53 @@ def read_occupancy_grid(bag: Path, *, topic: str = "/map", at: str = "last") -> 
             when = float(at)
         except ValueError:
             raise InputError(f"--at {at!r}: pass 'last' or seconds after the bag's start") from None
+    found = read_topic(bag, topic, OCCUPANCY_GRID)
+    if topic not in found.topics:
+        names = ", ".join(sorted(found.topics)) or "none"
+        raise InputError(f"{bag}: no topic {topic} (topics: {names}); pass --topic")
+    if found.topics[topic] != OCCUPANCY_GRID:
+        raise InputError(
+            f"{bag}: {topic} is {found.topics[topic]}, not {OCCUPANCY_GRID}; pass --topic"
+        )
+    t0 = found.start_ns
+    chosen: tuple[int, bytes] | None = None
+    for t, raw in found.messages:  # the latest at or before the time (the last of equals)
+        if when is not None and not (t - t0) / 1e9 <= when:
+            continue
+        if chosen is None or t >= chosen[0]:
+            chosen = (t, raw)
+    if chosen is None:
+        raise InputError(f"{bag}: no {topic} message at or before {when} s; pass a later --at")
+    time_s = (chosen[0] - t0) / 1e9
     try:
-        reader = Reader(bag)
-        reader.open()
-    except Exception as exc:  # rosbags raises its own errors for every kind of bad bag
-        raise InputError(f"{bag}: not a readable ROS 2 bag ({exc})") from None
-    try:
-        conns = [c for c in reader.connections if c.topic == topic]
-        if not conns:
-            found = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
-            raise InputError(f"{bag}: no topic {topic} (topics: {found}); pass --topic")
-        grids = [c for c in conns if c.msgtype == OCCUPANCY_GRID]
-        if not grids:
-            raise InputError(
-                f"{bag}: {topic} is {conns[0].msgtype}, not {OCCUPANCY_GRID}; pass --topic"
-            )
-        t0 = reader.start_time
-        chosen: tuple[int, bytes] | None = None
-        for _conn, t, raw in reader.messages(connections=grids):
-            if when is not None and (t - t0) / 1e9 > when:
-                break
-            chosen = (t, bytes(raw))
-        if chosen is None:
-            raise InputError(f"{bag}: no {topic} message at or before {when} s; pass a later --at")
-        ts = _typestore()
-        msg = ts.deserialize_cdr(chosen[1], OCCUPANCY_GRID)
-    finally:
-        reader.close()
+        grid = _grid_of(_typestore().deserialize_cdr(chosen[1], OCCUPANCY_GRID), time_s)
+    except InputError as exc:
+        raise damaged(bag, f"the {topic} message at {time_s:.3f} s {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - the CDR decoder raises many kinds of errors
+        why = f"does not deserialise ({type(exc).__name__}: {exc})"
+        raise damaged(bag, f"the {topic} message at {time_s:.3f} s {why}") from None
+    return dataclasses.replace(grid, unchecked=found.unchecked)
+
+
+def _grid_of(msg: Any, time_s: float) -> BagGrid:
+    """The grid of a deserialised OccupancyGrid; InputError (a phrase) if it is not one."""
     info = msg.info
     q = info.origin.orientation
-    if abs(q.x) + abs(q.y) + abs(q.z) > 1e-9:
-        raise InputError(f"{bag}: the {topic} grid is rotated; only axis-aligned maps import")
+    if not abs(q.x) + abs(q.y) + abs(q.z) <= 1e-9:  # NaN too
+        raise InputError("is rotated (only axis-aligned maps import) or not finite")
     h, w = int(info.height), int(info.width)
     data = np.asarray(msg.data, dtype=np.int8)
     if data.size != h * w or h == 0 or w == 0:
-        raise InputError(f"{bag}: {topic} holds {data.size} cells for {w} x {h}")
+        raise InputError(f"holds {data.size} cells for {w} x {h}")
+    if data.size and not ((data >= -1) & (data <= 100)).all():
+        raise InputError("holds occupancy values outside -1 (unknown) and 0-100")
     return BagGrid(
         data=data.reshape(h, w),
         # float32 on the wire: the shortest decimal that reads back as that float32 (0.05, not
         # 0.05000000074505806)
         resolution_m=float(str(np.float32(info.resolution))),
         origin_m=(float(info.origin.position.x), float(info.origin.position.y)),
-        time_s=(chosen[0] - t0) / 1e9,
+        time_s=time_s,
         frame_id=str(msg.header.frame_id),
     )
 
