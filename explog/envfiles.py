@@ -7,6 +7,7 @@ replaced only with ``overwrite``. Bad input is an InputError (one stderr line, e
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -156,9 +157,11 @@ def import_grid(
     topic: str = "/map",
     at: str = "last",
     overwrite: bool = False,
+    on_note: Callable[[str], None] | None = None,
 ) -> GridPlan:
     """Normalise a grid (YAML map, PGM/PNG image, ``.npy``, or a ROS 2 bag's OccupancyGrid on
-    ``topic`` at ``at``) into a map_server pair at ``out``."""
+    ``topic`` at ``at``) into a map_server pair at ``out``. ``on_note`` gets what the user
+    should know about a source that was read (a bag without CRCs)."""
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists; pass --overwrite to replace it")
     if close_gaps_m is not None and not outside_border:
@@ -170,6 +173,7 @@ def import_grid(
         occupied_value=occupied_value,
         topic=topic,
         at=at,
+        on_note=on_note,
     )
     occ = np.asarray(plan.occupied, bool)
     if outside_border:
@@ -208,6 +212,7 @@ def _load_source(
     occupied_value: float | None,
     topic: str,
     at: str,
+    on_note: Callable[[str], None] | None = None,
 ) -> GridPlan:
     from recorder.ros2 import is_bag, read_occupancy_grid
 
@@ -216,6 +221,8 @@ def _load_source(
             source, resolution_m=resolution_m, free_value=free_value, occupied_value=occupied_value
         )
     grid = read_occupancy_grid(source, topic=topic, at=at)
+    if grid.unchecked and on_note is not None:
+        on_note(f"{source}: {grid.unchecked}")
     # map_server's trinary reading: free up to 19.6 %, everything else (occupied, unknown,
     # undecided) is not explorable.
     occupied = ~((grid.data >= 0) & (grid.data <= 19))

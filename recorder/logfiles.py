@@ -34,6 +34,10 @@ def find_logs(source: Source) -> list[Path]:
         path = Path(raw)
         if path.is_file():
             out.setdefault(path, None)
+        elif path.is_dir() and (path / "metadata.yaml").is_file():
+            from recorder.ros2_storage import not_a_log
+
+            raise not_a_log(path)  # a ROS 2 bag folder, named as such
         elif path.is_dir():
             found = sorted({p for pattern in LOG_PATTERNS for p in path.rglob(pattern)})
             found = [p for p in found if p.is_file()]

@@ -389,6 +389,10 @@ def read_log(path: Path | str) -> LogData:
     log, or a log of another major schema version (an older one is named as such).
     """
     path = Path(path)
+    if path.is_dir() and (path / "metadata.yaml").is_file():
+        from recorder.ros2_storage import not_a_log
+
+        raise not_a_log(path)
     if not path.is_file():
         raise FileNotFoundError(2, "no such log file", str(path))
     try:
@@ -404,12 +408,14 @@ def read_log(path: Path | str) -> LogData:
     statistics: Statistics | None = None
     pending: list[Channel | Schema] = []
     header_seen = False
+    header: Header | None = None
     try:
         for record in scan(data, state):
             if isinstance(record, Header):
                 if header_seen:
                     raise _inconsistent(path, "two MCAP headers")
                 header_seen = True
+                header = record
             elif not header_seen:
                 raise _damaged(path, f"{type(record).__name__} record before the header")
             elif isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
@@ -445,12 +451,17 @@ def read_log(path: Path | str) -> LogData:
             f"{path}: not an MCAP file ({exc}); pass a .mcap log written by explog run"
         ) from None
     except CorruptLog as exc:
+        _refuse_foreign(path, header, meta, attachments)
         raise _damaged(path, str(exc)) from None
+    except InputError:
+        _refuse_foreign(path, header, meta, attachments)
+        raise
     except (DecodeError, UnicodeDecodeError) as exc:
         raise _damaged(path, f"a message does not decode: {exc}") from None
     if not header_seen:
         raise InputError(f"{path}: MCAP file cut off before its header; nothing to read")
     if collector is None:  # no message at all: the run description alone
+        _refuse_foreign(path, header, meta, attachments)
         if meta is None and not attachments:
             if state.truncated:
                 raise InputError(
@@ -512,6 +523,21 @@ def read_log(path: Path | str) -> LogData:
         end_time_s=max(collector.last_ns - epoch_ns, 0) / 1e9,
         _order=tuple(collector.order),
     )
+
+
+def _refuse_foreign(
+    path: Path, header: Header | None, meta: Mapping[str, str] | None, attachments: Mapping
+) -> None:
+    """Say what another writer's MCAP file is (a ROS 2 bag's, ...) instead of calling it a
+    damaged log: its header names another profile or library and nothing of explog's run
+    description was read (a damaged explog header is still a damaged log: its metadata and
+    attachments come before the data section's CRC fails)."""
+    if header is None or meta is not None or attachments:
+        return
+    if (header.profile, header.library) != (topics.PROFILE, topics.LIBRARY):
+        from recorder.ros2_storage import not_a_log
+
+        raise not_a_log(path, profile=header.profile, library=header.library)
 
 
 def _describe(

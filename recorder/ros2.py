@@ -26,6 +26,7 @@ topic              type                               when
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import shutil
 from dataclasses import dataclass
@@ -53,7 +54,9 @@ _LATCHED = ("/map", "/tf_static")
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 
 
+@functools.cache
 def _typestore() -> Any:
+    """The ROS 2 Jazzy typestore (built once: building it takes most of a second)."""
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_JAZZY)

@@ -197,7 +197,9 @@ class TopicMessages:
 
 
 def damaged(bag: Path, why: str) -> InputError:
-    return InputError(f"damaged bag: {bag}: {why}")
+    """The one-line refusal of a bag that cannot be read as written (``why`` may come from a
+    library's multi-line message)."""
+    return InputError(f"damaged bag: {bag}: {' '.join(why.split())}")
 
 
 def _metadata(bag: Path) -> dict[str, Any]:
@@ -279,13 +281,14 @@ def _read_mcap(bag: Path, files: list[Path], topic: str, msgtype: str) -> TopicM
         if header is None or header.profile != "ros2":
             profile = "no header" if header is None else f"profile {header.profile!r}"
             raise damaged(bag, f"{path.name} is not a ROS 2 bag's MCAP file ({profile})")
-        file_checked = state.checked + int(state.data_crc_checked)
-        if file_checked and state.unchecked or header.library == LIBRARY and state.unchecked:
-            raise damaged(bag, f"{path.name} lacks some of its CRCs")
-        checked, unchecked = checked + file_checked, unchecked + state.unchecked
+        if header.library == LIBRARY and (state.unchecked or not state.data_crc_checked):
+            raise damaged(bag, f"{path.name} lacks some of the CRCs explog writes")
+        checked += state.checked + int(state.data_crc_checked)
+        unchecked += state.unchecked
     why = ""
     if unchecked or not checked:
-        why = "its MCAP file has no CRCs (written by rosbags?): damage cannot be detected"
+        what = "has no CRCs" if not checked else "lacks some CRCs"
+        why = f"its MCAP file {what} (as rosbags writes them): damage cannot be detected"
     return TopicMessages(topics, messages, start_ns or 0, why)
 
 
@@ -309,8 +312,18 @@ def _read_with_rosbags(bag: Path, topic: str, msgtype: str, why: str) -> TopicMe
         reader.close()
 
 
-def describe_foreign_mcap(profile: str, library: str) -> str:
-    """What a non-explog MCAP file is, for the reader's refusal."""
+def not_a_log(path: Path, *, profile: str | None = None, library: str = "") -> InputError:
+    """The refusal of a ROS 2 bag folder (``profile`` None) or of a non-explog MCAP file (its
+    header's profile and library) where an explog log was expected."""
+    if profile is None:
+        return InputError(
+            f"{path}: a ROS 2 bag, not an explog log (`explog envs import {path}` reads its map)"
+        )
     if profile == "ros2":
-        return f"a ROS 2 bag's MCAP file (written by {library or 'an unnamed writer'})"
-    return f"an MCAP file of profile {profile!r} written by {json.dumps(library)}"
+        what = f"a ROS 2 bag's MCAP file (written by {library or 'an unnamed writer'})"
+    else:
+        what = f"an MCAP file of profile {profile!r} written by {json.dumps(library)}"
+    return InputError(
+        f"{path}: {what}, without explog metadata: not an explog log; pass a log written by "
+        "explog run"
+    )

@@ -8,6 +8,7 @@ is one stderr line and exit code 2.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -152,6 +153,7 @@ def import_cmd(
         topic=topic,
         at=at,
         overwrite=overwrite,
+        on_note=lambda line: print(f"note: {line}", file=sys.stderr),
     )
     h, w = plan.occupied.shape
     print(
