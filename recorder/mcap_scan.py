@@ -29,7 +29,7 @@ import io
 import mmap
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 
 import zstandard
@@ -170,7 +170,7 @@ def _chunk_records(
 
 def scan(
     data: bytes | mmap.mmap, state: ScanState, *, require_crcs: bool = True
-) -> Iterator[McapRecord]:
+) -> Generator[McapRecord, None, None]:
     """Every record of the file, chunks opened, in file order; see the module's rules."""
     if data[: len(MAGIC)] != MAGIC:
         raise NotMcap("bad magic bytes" if len(data) >= len(MAGIC) else "too short")
