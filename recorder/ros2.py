@@ -1,8 +1,9 @@
 """ROS 2 bags: a run's log as a bag for ``ros2 bag play`` and RViz2, and maps out of bags.
 
-Written and read with ``rosbags`` (pure Python, maintained; no ROS installation needed): a
-rosbag2 folder with ``metadata.yaml`` and one MCAP storage file, CDR-serialised messages of
-the ROS 2 Jazzy definitions. Times: header stamps and bag times are the MCAP log's
+A rosbag2 folder with ``metadata.yaml`` and one MCAP storage file of CDR-serialised messages
+of the ROS 2 Jazzy definitions (``rosbags``, pure Python, no ROS installation needed, builds
+and serialises them); the files are written and read, with their CRCs, by
+:mod:`recorder.ros2_storage`. Times: header stamps and bag times are the MCAP log's
 (2000-01-01T00:00:00Z + simulated time), and ``/clock`` carries the same, so ``ros2 bag play
 --clock`` and ``use_sim_time`` agree. Frames as in the MCAP log: ``map``, ``base_link``,
 ``camera_link``.
