@@ -138,10 +138,10 @@ class BagFileWriter:
         )
         self._writer.finish()
         self._file.close()
-        from explorer.io import atomic_write
-
+        # Last, as rosbag2 does: a folder with metadata.yaml holds a finished storage file (the
+        # exporter writes the folder under a temporary name and renames it when complete).
         body = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
-        atomic_write(self.folder / "metadata.yaml", str(body).encode())
+        (self.folder / "metadata.yaml").write_text(str(body), encoding="utf-8")
 
     def abort(self) -> None:
         """Close the file without finishing it (the caller removes the folder)."""
