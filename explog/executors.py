@@ -14,6 +14,15 @@ ended are submitted again; Ray retries the task on another worker.
   on this machine); else it starts a local Ray instance with ``workers`` CPUs. Every node
   must see the output folder at the same path (a shared file system) and have the same
   explog sources installed; a worker whose sources differ refuses the run.
+
+The local Ray instance listens on loopback only, and with Ray's token authentication: its
+node address is 127.0.0.1 (Ray's local-only mode, ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``,
+so that ``ray.init`` does not swap 127.0.0.1 for the machine's address; the GCS, raylet,
+workers and runtime-env agent then bind 127.0.0.1), no dashboard, and ``RAY_AUTH_MODE=token``
+with a fresh token in a 0600 file of a 0700 temporary folder (``RAY_AUTH_TOKEN_PATH``; not
+``~/.ray/auth_token``), removed when the sweep ends. The sweep's first line names the token
+file and every listening socket of the instance that is not on loopback (none, with Ray
+2.61), so that whatever Ray opens beyond loopback is named and token-protected.
 """
 
 from __future__ import annotations
@@ -21,12 +30,16 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import secrets
+import shutil
 import signal
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any, TypeVar
 
 from explorer.errors import InputError
@@ -205,18 +218,39 @@ def run_ray(
         ) from None
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     started_here = not ray.is_initialized()
-    if started_here:
-        if address:
+    with contextlib.ExitStack() as stack:
+        where = ""
+        if started_here and address:
             try:
                 ray.init(address=address, log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as exc:
                 line = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
                 raise InputError(f"cannot join the Ray cluster at {address}: {line}") from None
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    if on_start is not None:
-        on_start(f"ray: {ray.cluster_resources().get('CPU', 0):.0f} CPUs")
-    _restore_signal_handlers(handlers)
+        elif started_here:
+            token = stack.enter_context(local_ray_security())
+            ray.init(
+                num_cpus=workers,
+                include_dashboard=False,
+                log_to_driver=False,
+                _node_ip_address=LOOPBACK,
+            )
+            stack.callback(ray.shutdown)  # before the token goes (the stack unwinds in order)
+            exposed = ", ".join(f"{name} {addr}" for name, addr in listening_beyond_loopback())
+            where = (
+                f"; a local instance on {LOOPBACK}"
+                + (f", also listening on {exposed}" if exposed else " only")
+                + f", token authentication (token in {token}, mode 0600, removed at the end)"
+            )
+        if on_start is not None:
+            on_start(f"ray: {ray.cluster_resources().get('CPU', 0):.0f} CPUs{where}")
+        _restore_signal_handlers(handlers)
+        yield from _ray_tasks(ray, jobs, run, max_retries, started_here and bool(address))
+
+
+def _ray_tasks(
+    ray: Any, jobs: Sequence[J], run: Callable[[J], Result], max_retries: int, shut_down: bool
+) -> Iterator[tuple[J, Result]]:
+    """Submit the tasks and yield results as they end; ``shut_down``: ray.shutdown() after."""
     refs: dict[Any, J] = {}
     try:
         task = ray.remote(num_cpus=1, max_retries=max_retries)(run)
@@ -238,8 +272,86 @@ def run_ray(
             ray.wait(list(refs), num_returns=len(refs), timeout=STOP_GRACE_S)
         raise
     finally:
-        if started_here:
+        if shut_down:
             ray.shutdown()
+
+
+LOOPBACK = "127.0.0.1"
+_RAY_ENV = (
+    "RAY_AUTH_MODE",
+    "RAY_AUTH_TOKEN",
+    "RAY_AUTH_TOKEN_PATH",
+    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER",
+)
+
+
+@contextlib.contextmanager
+def local_ray_security() -> Iterator[Path]:
+    """While a local Ray instance starts and runs: loopback-only mode and token
+    authentication with a fresh token file (module docstring); yields the token's path. The
+    environment, Ray's cached token and the constant are put back, and the folder removed."""
+    import ray._private.ray_constants as ray_constants
+
+    folder = Path(tempfile.mkdtemp(prefix="explog-ray-"))  # 0700
+    token = folder / "auth_token"
+    fd = os.open(token, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_hex(32))
+    saved = {k: os.environ.get(k) for k in _RAY_ENV}
+    saved_cluster = ray_constants.ENABLE_RAY_CLUSTER
+    os.environ.pop("RAY_AUTH_TOKEN", None)  # a token in the environment would win over ours
+    os.environ.update(
+        RAY_AUTH_MODE="token", RAY_AUTH_TOKEN_PATH=str(token), RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0"
+    )
+    ray_constants.ENABLE_RAY_CLUSTER = False  # read by ray.init: the node address stays loopback
+    _reset_ray_token_cache()
+    try:
+        yield token
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = saved_cluster
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        _reset_ray_token_cache()
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _reset_ray_token_cache() -> None:
+    """Ray's C++ token loader caches the first token it read: a second sweep in this process
+    brings a new one."""
+    with contextlib.suppress(Exception):
+        from ray._raylet import AuthenticationTokenLoader  # type: ignore[attr-defined]
+
+        AuthenticationTokenLoader.instance().reset_cache()
+
+
+def listening_beyond_loopback() -> list[tuple[str, str]]:
+    """(process name, address:port) of every listening TCP socket of this process and its
+    children (the local Ray instance) that is not on loopback; [] when psutil is missing."""
+    try:
+        import psutil
+    except ImportError:
+        return []
+    me = psutil.Process()
+    out = []
+    for proc in [me, *me.children(recursive=True)]:
+        with contextlib.suppress(psutil.Error):
+            for conn in proc.net_connections(kind="inet"):
+                if conn.status == psutil.CONN_LISTEN and not is_loopback(conn.laddr.ip):
+                    out.append((proc.name(), f"{conn.laddr.ip}:{conn.laddr.port}"))
+    return out
+
+
+def is_loopback(ip: str) -> bool:
+    """127.0.0.0/8, ::1 and the IPv4-mapped ::ffff:127.x (a dual-stack socket on loopback)."""
+    import ipaddress
+
+    address = ipaddress.ip_address(ip.split("%")[0])
+    if isinstance(address, ipaddress.IPv6Address) and address.ipv4_mapped is not None:
+        address = address.ipv4_mapped
+    return address.is_loopback
 
 
 def _restore_signal_handlers(handlers: dict[Any, Any]) -> None:
