@@ -316,6 +316,7 @@ def run_branch(
         branch,
         changed=changed,
         weights_sha256=weights_sha,
+        weights_pin=getattr(predictor, "weights_pin", ""),
         approximate=approximate,
         checked=differences.code if check_elsewhere else None,
     )
@@ -362,6 +363,7 @@ def run_branch(
                         branch,
                         changed=changed,
                         weights_sha256=weights_sha,
+                        weights_pin=getattr(predictor, "weights_pin", ""),
                         approximate=approximate,
                         checked=None,
                     )
@@ -490,13 +492,16 @@ def _provenance(
     *,
     changed: str,
     weights_sha256: str,
+    weights_pin: str,
     approximate: Sequence[str],
     checked: str | None,
 ) -> dict[str, str]:
     from explog.provenance import run_provenance
     from explorer.io import sha256_file
 
-    out = dict(run_provenance(branch.start_config, weights_sha256=weights_sha256))
+    out = dict(
+        run_provenance(branch.start_config, weights_sha256=weights_sha256, weights_pin=weights_pin)
+    )
     exact = "exact"
     if approximate:
         exact = "approximate: " + "; ".join(approximate)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -166,11 +167,13 @@ def import_grid_report(
     topic: str = "/map",
     at: str = "last",
     overwrite: bool = False,
+    on_note: Callable[[str], None] | None = None,
 ) -> tuple[GridPlan, str]:
     """Normalise a grid (YAML map, PGM/PNG image, ``.npy``, or a ROS 2 bag's OccupancyGrid on
     ``topic`` at ``at``) into a map_server pair at ``out``; also the line saying how much it
     kept (:func:`kept_line`). Refused when it keeps no room for the robot or under
-    :data:`MIN_KEPT_SHARE` of the free-looking cells.
+    :data:`MIN_KEPT_SHARE` of the free-looking cells. ``on_note`` gets what the user should
+    know about a source that was read (a bag without CRCs).
 
     Both files are written under temporary names and renamed when complete (an older pair
     stays whole until then); either one existing needs ``overwrite``; a pair that would
@@ -195,6 +198,7 @@ def import_grid_report(
         occupied_value=occupied_value,
         topic=topic,
         at=at,
+        on_note=on_note,
     )
     occ = np.asarray(plan.occupied, bool)
     free_looking = int(np.count_nonzero(~occ))
@@ -335,6 +339,7 @@ def _load_source(
     occupied_value: float | None,
     topic: str,
     at: str,
+    on_note: Callable[[str], None] | None = None,
 ) -> GridPlan:
     from recorder.ros2 import is_bag, read_occupancy_grid
 
@@ -345,6 +350,8 @@ def _load_source(
             source, resolution_m=resolution_m, free_value=free_value, occupied_value=occupied_value
         )
     grid = read_occupancy_grid(source, topic=topic, at=at)
+    if grid.unchecked and on_note is not None:
+        on_note(f"{source}: {grid.unchecked}")
     # map_server's trinary reading: free up to 19.6 %, everything else (occupied, unknown,
     # undecided) is not explorable.
     occupied = ~((grid.data >= 0) & (grid.data <= 19))
