@@ -353,6 +353,8 @@ def lambda_effect(used: dict[tuple[str, str, str, int], dict[str, Any]]) -> pl.D
     for rule, env in product(RULES, ENVS):
         n_runs = runs_of(used, "lambda0.5", env, "I_n")
         n_vals = [endpoint(f, rule, "total") for f in n_runs.values()]
+        if not n_vals:
+            continue
         margin = 0.1 * float(np.mean([v for v in n_vals if v is not None]))
         for m in ("I_m", "I_n"):
             s05, o05, p05 = paired(used, "lambda0.5", env, m, "PI_m", rule, "total")
@@ -361,6 +363,8 @@ def lambda_effect(used: dict[tuple[str, str, str, int], dict[str, Any]]) -> pl.D
             a = {s: o - p for s, o, p in zip(s05, o05, p05, strict=True)}
             b = {s: o - p for s, o, p in zip(s005, o005, p005, strict=True)}
             e = np.array([a[s] - b[s] for s in common], np.float64)
+            if not len(e):
+                continue  # a cell not run (yet)
             lo, hi = bootstrap(e, rng)
             mean = float(e.mean())
             if lo > 0 and mean > margin:
@@ -416,7 +420,7 @@ def table2(summary: pl.DataFrame, cell: str, rule: str) -> tuple[str, str, pl.Da
     for env in ENVS:
         e = s.filter(pl.col("env") == env)
         rows = {r["method"]: r for r in e.iter_rows(named=True)}
-        present = [m for m in order if m in rows]
+        present = [m for m in order if m in rows and rows[m]["mean_s"] is not None]
         if not present:
             continue
         best = min(present, key=lambda m: rows[m]["mean_s"])
@@ -475,6 +479,8 @@ def curves(
             continue
         grid = np.arange(0.0, max(ends) + GRID_S, GRID_S)
         for m, r in runs.items():
+            if not r:
+                continue
             stack = []
             for f in r.values():
                 t, c = np.array(f["curve_t"]), np.array(f["curve_c"])
