@@ -565,10 +565,10 @@ def main() -> int:
     write_csv(per_run.sort("cell", "env", "method", "seed"), out / "runs.csv")
     for cell, rule in product(CELLS, RULES):
         md, tex, data = table2(summary, cell, rule)
-        stem = out / f"table2_{cell}_{rule}"
-        atomic_write(stem.with_suffix(".md"), md)
-        atomic_write(stem.with_suffix(".tex"), tex)
-        write_csv(data, stem.with_suffix(".csv"))
+        stem = f"table2_{cell}_{rule}"  # names with dots: no with_suffix
+        atomic_write(out / f"{stem}.md", md)
+        atomic_write(out / f"{stem}.tex", tex)
+        write_csv(data, out / f"{stem}.csv")
         fig = plot_coverage(curves(used, cell, rule))
         fig.suptitle(f"Fig. 5: {CELL_TEXT[cell]}, stop: {RULE_TEXT[rule]} (seeds 10-29)")
         save_figure(fig, out / f"fig5_{cell}_{rule}.png", overwrite=True)
