@@ -111,12 +111,15 @@ def check_replaceable(out: Path, owned: Collection[str], *, overwrite: bool) -> 
         )
 
 
-def _missing_folders(path: Path) -> list[Path]:
+def missing_folders(path: Path) -> list[Path]:
+    """``path`` and its ancestors that do not exist yet, deepest first (what an output would
+    create, and what a failed one removes again if it left them empty)."""
     path = Path(os.path.abspath(path))
     return [p for p in (path, *path.parents) if not p.exists()]
 
 
-def _remove_empty(folders: list[Path]) -> None:
+def remove_empty(folders: list[Path]) -> None:
+    """Remove each folder (deepest first) that is empty; keep any that holds something."""
     for folder in folders:
         try:
             folder.rmdir()
@@ -146,11 +149,11 @@ class StagedFolder:
         self.owned = frozenset(owned)
         self.overwrite = overwrite
         check_replaceable(self.out, self.owned, overwrite=overwrite)
-        self._created = _missing_folders(self.out.parent)
+        self._created = missing_folders(self.out.parent)
         try:
             self.out.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            _remove_empty(self._created)
+            remove_empty(self._created)
             raise InputError(f"cannot make {self.out.parent}: {exc.strerror or exc}") from None
         while True:
             folder = self.out.with_name(f".{self.out.name}{STAGE_MARK}{secrets.token_hex(4)}")
@@ -159,7 +162,7 @@ class StagedFolder:
             except FileExistsError:  # pragma: no cover (2**32 names)
                 continue
             except OSError as exc:
-                _remove_empty(self._created)
+                remove_empty(self._created)
                 raise InputError(
                     f"cannot write into {self.out.parent}: {exc.strerror or exc}"
                 ) from None
@@ -207,7 +210,7 @@ class StagedFolder:
         """Remove the hidden sibling (explog's own) and the parent folders made for it."""
         shutil.rmtree(self.folder, ignore_errors=True)
         if not self._done:
-            _remove_empty(self._created)
+            remove_empty(self._created)
 
     def __enter__(self) -> Path:
         return self.path

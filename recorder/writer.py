@@ -40,6 +40,7 @@ from explorer.records import (
     StepRecord,
 )
 from recorder.mcap_writer import McapSink
+from recorder.outputs import missing_folders, remove_empty  # re-exported: explog uses them
 
 if TYPE_CHECKING:
     from recorder.rrd_writer import Live
@@ -294,22 +295,6 @@ class RunWriter:
 
 MAX_NAME_BYTES = 200
 """Longest run name: ``NAME.mcap.partial`` must fit the usual 255-byte file name limit."""
-
-
-def missing_folders(out_dir: Path) -> list[Path]:
-    """``out_dir`` and its ancestors that do not exist yet, deepest first (what a run would
-    create, and what a failed run removes again if it left them empty)."""
-    out_dir = Path(out_dir).absolute()
-    return [p for p in (out_dir, *out_dir.parents) if not p.exists()]
-
-
-def remove_empty(folders: list[Path]) -> None:
-    """Remove each folder (deepest first) that is empty; keep any that holds something."""
-    for folder in folders:
-        try:
-            folder.rmdir()
-        except OSError:
-            return
 
 
 def prepare_output(

@@ -127,7 +127,7 @@ def test_bad_plan_is_input_error(text: str, needle: str) -> None:
 def test_load_plan_missing_directory_and_binary(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="not found"):
         load_plan(tmp_path / "nope.json")
-    with pytest.raises(InputError, match="not a file"):
+    with pytest.raises(InputError, match="is a directory"):
         load_plan(tmp_path)
     binary = tmp_path / "plan.json"
     binary.write_bytes(b"\xff\xfe\x00garbage")
