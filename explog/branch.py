@@ -31,6 +31,7 @@ replicate and its seeding, and whether the result is exact.
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import tempfile
@@ -310,15 +311,17 @@ def run_branch(
             )
     parent = branch.parent
     prepare_output(out_dir, name, rrd, overwrite=overwrite)  # refuse early, create nothing new
-    provenance = _provenance(
+    stamp = functools.partial(  # the branch's provenance, but for what the check says
+        _provenance,
         log,
         parent_path,
         branch,
         changed=changed,
         weights_sha256=weights_sha,
         weights_pin=getattr(predictor, "weights_pin", ""),
-        approximate=approximate,
-        checked=differences.code if check_elsewhere else None,
+    )
+    provenance = stamp(
+        approximate=approximate, checked=differences.code if check_elsewhere else None
     )
     has_snapshots = chain(log.steps, at_step) is not None
     # A snapshot of another source tree is not restored: the prefix is re-simulated, checked.
@@ -357,16 +360,7 @@ def run_branch(
                 if check_elsewhere:  # the log written above claims the check passed: relabel
                     check_elsewhere = False
                     approximate = [*differences.all(), found]
-                    provenance = _provenance(
-                        log,
-                        parent_path,
-                        branch,
-                        changed=changed,
-                        weights_sha256=weights_sha,
-                        weights_pin=getattr(predictor, "weights_pin", ""),
-                        approximate=approximate,
-                        checked=None,
-                    )
+                    provenance = stamp(approximate=approximate, checked=None)
                     with stop_on_signals() as stop:
                         args = (
                             log,

@@ -17,7 +17,6 @@ intervals (10,000 resamples of the seeds, numpy generator seed 0), Kendall's tau
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import sys
@@ -38,7 +37,7 @@ from analysis.figures import plot_coverage, save_figure  # noqa: E402
 from analysis.paper import PAPER_TABLE2  # noqa: E402
 from analysis.provenance import recorded_facts  # noqa: E402
 from analysis.stats import holm  # noqa: E402
-from explorer.io import atomic_write  # noqa: E402
+from explorer.io import atomic_write, sha256_file  # noqa: E402
 from recorder import read_log  # noqa: E402
 
 METHODS = ("I_n", "I_v", "I_m", "PI_v", "PI_var1", "PI_var2", "PI_m")
@@ -56,14 +55,6 @@ FACTS_VERSION = "1"
 GRID_S = 1.0
 
 
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _first_reach(times: np.ndarray, cover: np.ndarray, level: float) -> float | None:
     hit = np.flatnonzero(cover >= level)
     return float(times[hit[0]]) if len(hit) else None
@@ -71,7 +62,7 @@ def _first_reach(times: np.ndarray, cover: np.ndarray, level: float) -> float | 
 
 def facts_of(path: Path, cache: Path) -> dict[str, Any]:
     """Everything the analysis needs of one log, cached by its content."""
-    sha = sha256_of(path)
+    sha = sha256_file(path)
     file = cache / f"v{FACTS_VERSION}" / f"{sha}.json"
     try:
         cached: dict[str, Any] = json.loads(file.read_text())

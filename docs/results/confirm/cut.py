@@ -11,10 +11,12 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from explorer.config import RunConfig
+from explorer.rollout import frontier_size_stop
 from recorder import topics
 from recorder.compare import LogMessage, log_messages
 from recorder.schema import Step, message_class
@@ -33,17 +35,15 @@ class Cut:
     frontier_m: float
 
 
-def frontier_m(step: Any, resolution_m: float) -> float:
-    """A decision's frontier groups, total size in metres (cells x resolution, explore_lite)."""
-    return float(step.frontiers.cells_ij.shape[0]) * resolution_m
-
-
 def cut_of(log: Any, threshold_m: float) -> Cut:
-    """The rule's ending of ``log`` (a :class:`recorder.LogData` of a finished or capped run)."""
-    resolution = float(log.start.config["mapping"]["resolution_m"])
+    """The rule's ending of ``log`` (a :class:`recorder.LogData` of a finished or capped run):
+    the library's own rule (:func:`explorer.rollout.frontier_size_stop`) applied to each logged
+    decision under the logged configuration with ``planner.stop_frontier_m = threshold_m``."""
+    base = RunConfig.from_dict(dict(log.start.config))
+    config = replace(base, planner=replace(base.planner, stop_frontier_m=threshold_m))
     for s in log.steps:
-        length = frontier_m(s, resolution)
-        if s.frontiers.count and length < threshold_m:
+        length = frontier_size_stop(s.frontiers, config)
+        if length is not None:
             return Cut(True, s.step, s.sim_time_s, s.coverage, length)
     summary = log.summary
     return Cut(
